@@ -1,0 +1,1 @@
+"""Core geometry, shared types and errors. No I/O and no heavy imports."""

@@ -1,0 +1,98 @@
+"""Binary PLY triangle meshes with per-vertex colour and per-face semantic label (plyfile)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from virtr.core.errors import DataError
+from virtr.io.atomic import atomic_path
+
+
+def write_mesh_ply(
+    path: str | os.PathLike[str],
+    vertices_m: np.ndarray,
+    triangles: np.ndarray,
+    vertex_colors: np.ndarray | None = None,
+    triangle_labels: np.ndarray | None = None,
+) -> Path:
+    """Write a triangle mesh as binary little-endian PLY, atomically.
+
+    Args:
+        vertices_m: (V, 3) float positions in metres (stored as float32 after subtracting nothing:
+            callers keep coordinates local, within a few km, so float32 keeps ~mm precision).
+        triangles: (F, 3) vertex indices.
+        vertex_colors: (V, 3) uint8 RGB or None.
+        triangle_labels: (F,) uint8 semantic labels or None (face property ``label``).
+    """
+    from plyfile import PlyData, PlyElement
+
+    v = np.asarray(vertices_m, dtype=np.float64)
+    f = np.asarray(triangles, dtype=np.int64)
+    vdtype = [("x", "f4"), ("y", "f4"), ("z", "f4")]
+    if vertex_colors is not None:
+        vdtype += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    vert = np.empty(len(v), dtype=vdtype)
+    vert["x"], vert["y"], vert["z"] = v[:, 0], v[:, 1], v[:, 2]
+    if vertex_colors is not None:
+        c = np.asarray(vertex_colors, dtype=np.uint8)
+        vert["red"], vert["green"], vert["blue"] = c[:, 0], c[:, 1], c[:, 2]
+    fdtype = [("vertex_indices", "i4", (3,))]
+    if triangle_labels is not None:
+        fdtype.append(("label", "u1"))
+    face = np.empty(len(f), dtype=fdtype)
+    face["vertex_indices"] = f.astype(np.int32)
+    if triangle_labels is not None:
+        face["label"] = np.asarray(triangle_labels, dtype=np.uint8)
+    ply = PlyData(
+        [PlyElement.describe(vert, "vertex"), PlyElement.describe(face, "face")], text=False
+    )
+    with atomic_path(path) as tmp:
+        ply.write(str(tmp))
+    return Path(path)
+
+
+def read_mesh_ply(
+    path: str | os.PathLike[str],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Read a PLY triangle mesh.
+
+    Returns:
+        vertices_m (V, 3) float64, triangles (F, 3) int32, vertex_colors (V, 3) uint8 or None,
+        triangle_labels (F,) uint8 or None.
+
+    Raises:
+        DataError: the file is missing, not a PLY, truncated, or not a triangle mesh.
+    """
+    from plyfile import PlyData
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"mesh file {path} does not exist; check the path or regenerate it")
+    try:
+        ply = PlyData.read(str(path))
+        vert = ply["vertex"].data
+        face = ply["face"].data
+        v = np.stack([vert["x"], vert["y"], vert["z"]], axis=1).astype(np.float64)
+        f = np.stack([np.asarray(x) for x in face["vertex_indices"]]).astype(np.int32)
+    except Exception as exc:  # plyfile raises many kinds on corrupt input
+        raise DataError(
+            f"cannot read mesh {path}: {type(exc).__name__}: {exc}; the file is corrupt or not "
+            "a PLY triangle mesh, regenerate it"
+        ) from None
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise DataError(f"mesh {path} has non-triangle faces; triangulate it first")
+    if len(v) == 0 or f.min(initial=0) < 0 or f.max(initial=0) >= len(v):
+        raise DataError(f"mesh {path} has face indices outside its {len(v)} vertices")
+    if not np.all(np.isfinite(v)):
+        raise DataError(f"mesh {path} has NaN or inf vertex positions")
+    names = vert.dtype.names or ()
+    colors = None
+    if {"red", "green", "blue"} <= set(names):
+        colors = np.stack([vert["red"], vert["green"], vert["blue"]], axis=1).astype(np.uint8)
+    labels = None
+    if "label" in (face.dtype.names or ()):
+        labels = np.asarray(face["label"], dtype=np.uint8)
+    return v, f, colors, labels

@@ -1,0 +1,1 @@
+"""Ground-truth worlds of the digital twin: procedural presets, markers, repeat-day changes."""
