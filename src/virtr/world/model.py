@@ -131,6 +131,34 @@ class Marker:
 
 
 @dataclass(frozen=True)
+class Pedestrian:
+    """A person walking back and forth along a polyline (repeat-day change), an upright cylinder.
+
+    Attributes:
+        path_xy_m: (K, 2) polyline walked in the map frame, K >= 2.
+        speed_mps: walking speed.
+        radius_m: cylinder radius.
+        height_m: cylinder height above the ground.
+        phase_s: time offset of the walk at t = 0.
+    """
+
+    path_xy_m: np.ndarray
+    speed_mps: float = 1.2
+    radius_m: float = 0.25
+    height_m: float = 1.75
+    phase_s: float = 0.0
+
+    def position_at(self, t_s: np.ndarray | float) -> np.ndarray:
+        """(..., 2) xy position at times ``t_s`` (seconds): ping-pong along the polyline."""
+        p = np.asarray(self.path_xy_m, dtype=np.float64)
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+        L = max(s[-1], 1e-9)
+        d = np.mod((np.asarray(t_s, dtype=np.float64) + self.phase_s) * self.speed_mps, 2 * L)
+        d = np.where(d > L, 2 * L - d, d)
+        return np.stack([np.interp(d, s, p[:, 0]), np.interp(d, s, p[:, 1])], axis=-1)
+
+
+@dataclass(frozen=True)
 class GeoOrigin:
     """WGS84 origin of the local ENU map frame (degrees, metres above the ellipsoid)."""
 
@@ -152,6 +180,8 @@ class World:
         extent_xy_m: (4,) xmin, ymin, xmax, ymax of the modelled area, metres.
         default_route_xy_m: (N, 2) waypoints of the preset's default route in the map frame.
         markers: ground markings placed along the route.
+        pedestrians: moving people (repeat-day change); not part of the static mesh, sensors
+            add them at the time of each measurement.
         changes: description of repeat-day changes applied (empty for the teach-day world).
         metadata: further JSON-ready facts (counts of objects, route length, ...).
     """
@@ -164,5 +194,6 @@ class World:
     extent_xy_m: np.ndarray
     default_route_xy_m: np.ndarray
     markers: tuple[Marker, ...] = ()
+    pedestrians: tuple[Pedestrian, ...] = ()
     changes: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)
