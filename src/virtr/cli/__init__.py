@@ -1,0 +1,1 @@
+"""The thin command line: parse -> config -> one library call -> save outputs + summary.json."""

@@ -1,0 +1,70 @@
+"""Measurement model of one LiDAR return: dropout, range noise and intensity.
+
+All functions are vectorised over N returns and take the geometry of the true hit: its range
+(metres), the cosine of its incidence angle (angle between the beam and the surface normal,
+0 = head-on) and its surface reflectivity (0..1).
+
+Example:
+    >>> import numpy as np
+    >>> from virtr.sensors.lidar_config import LidarConfig
+    >>> p = dropout_probability(LidarConfig(), np.array([10.0]), np.array([1.0]))
+    >>> float(p[0])
+    0.0
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from virtr.sensors.lidar_config import LidarConfig
+
+
+def reflectivity_table(cfg: LidarConfig) -> np.ndarray:
+    """(256,) float32 reflectivity indexed by label value, from ``cfg.label_reflectivity``."""
+    table = np.full(256, cfg.default_reflectivity, dtype=np.float32)
+    for label, value in cfg.label_reflectivity:
+        table[int(label)] = value
+    return table
+
+
+def dropout_probability(cfg: LidarConfig, range_m: np.ndarray, cos_inc: np.ndarray) -> np.ndarray:
+    """(N,) probability in [0, 1] that a return is lost.
+
+    Three independent causes combine as ``1 - prod(1 - p_i)``:
+
+    - grazing incidence: ``((theta - start) / (90 deg - start)) ** exponent`` above the start
+      angle, reaching 1 when the beam runs parallel to the surface;
+    - weak echo at long range: rising quadratically from 0 at ``range_dropout_start_m`` to
+      ``range_dropout_max_prob`` at ``max_range_m``;
+    - a constant ``base_dropout_prob``.
+    """
+    theta = np.arccos(np.clip(cos_inc, 0.0, 1.0, dtype=np.float32))
+    start = np.float32(np.deg2rad(cfg.grazing_dropout_start_deg))
+    g = np.clip((theta - start) / np.float32(np.pi / 2 - start), 0.0, 1.0)
+    p_graze = g**cfg.grazing_dropout_exponent
+    span = max(cfg.max_range_m - cfg.range_dropout_start_m, 1e-9)
+    q = np.clip((range_m - cfg.range_dropout_start_m) / np.float32(span), 0.0, 1.0)
+    p_range = cfg.range_dropout_max_prob * q * q
+    keep = (1.0 - p_graze) * (1.0 - p_range) * (1.0 - cfg.base_dropout_prob)
+    return (1.0 - keep).astype(np.float32, copy=False)
+
+
+def intensity(
+    cfg: LidarConfig,
+    range_m: np.ndarray,
+    cos_inc: np.ndarray,
+    reflectivity: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """(N,) float32 intensity in [0, 1]: Lambertian with an inverse-square-like falloff.
+
+    ``I = reflectivity * cos(incidence) / (1 + (range / reference) ** 2)`` plus Gaussian noise
+    of ``intensity_noise_std``, clipped to [0, 1].
+    """
+    s = range_m * np.float32(1.0 / cfg.intensity_reference_range_m)
+    out = reflectivity * cos_inc / (1.0 + s * s)
+    if cfg.intensity_noise_std > 0:
+        out += np.float32(cfg.intensity_noise_std) * rng.standard_normal(
+            len(out), dtype=np.float32
+        )
+    return np.clip(out, 0.0, 1.0, out=out).astype(np.float32, copy=False)
