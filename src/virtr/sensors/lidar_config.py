@@ -70,7 +70,8 @@ class LidarConfig:
     """Standard deviation of the Gaussian noise added along the beam, metres; 0 for none."""
 
     grazing_dropout_start_deg: float = 65.0
-    """Incidence angle (beam vs surface normal) above which returns start to drop, degrees."""
+    """Incidence angle (beam vs surface normal) above which returns start to drop, degrees;
+    90 turns grazing dropout off."""
 
     grazing_dropout_exponent: float = 2.0
     """Shape of the grazing dropout: p = ((theta - start) / (90 - start)) ** exponent, so p
@@ -86,9 +87,7 @@ class LidarConfig:
     base_dropout_prob: float = 0.0
     """Probability that any return is lost regardless of geometry (0..1)."""
 
-    label_reflectivity: tuple[tuple[int, float], ...] = field(
-        default=DEFAULT_LABEL_REFLECTIVITY
-    )
+    label_reflectivity: tuple[tuple[int, float], ...] = field(default=DEFAULT_LABEL_REFLECTIVITY)
     """(label value, diffuse reflectivity 0..1) pairs for the intensity model."""
 
     default_reflectivity: float = 0.3
@@ -113,8 +112,8 @@ class LidarConfig:
             problems.append("need 0 <= min_range_m < max_range_m")
         if not self.range_noise_std_m >= 0 or not self.intensity_noise_std >= 0:
             problems.append("noise standard deviations must be >= 0")
-        if not 0.0 <= self.grazing_dropout_start_deg < 90.0:
-            problems.append("grazing_dropout_start_deg must be in [0, 90)")
+        if not 0.0 <= self.grazing_dropout_start_deg <= 90.0:
+            problems.append("grazing_dropout_start_deg must be in [0, 90]")
         if not self.grazing_dropout_exponent > 0:
             problems.append("grazing_dropout_exponent must be > 0")
         for name in ("range_dropout_max_prob", "base_dropout_prob", "default_reflectivity"):
@@ -136,6 +135,17 @@ class LidarConfig:
     def period_s(self) -> float:
         """Duration of one revolution, seconds."""
         return 1.0 / self.rate_hz
+
+    def without_noise(self) -> LidarConfig:
+        """A copy with exact geometry: no range or intensity noise and no dropouts."""
+        return replace_checked(
+            self,
+            range_noise_std_m=0.0,
+            intensity_noise_std=0.0,
+            grazing_dropout_start_deg=90.0,
+            range_dropout_max_prob=0.0,
+            base_dropout_prob=0.0,
+        )
 
 
 _OS1_128 = LidarConfig()

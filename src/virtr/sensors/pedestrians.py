@@ -53,13 +53,18 @@ def ray_cylinder(
         t_side = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
         z_side = o[:, 2] + t_side * d[:, 2]
         side_ok = (
-            outside & (a > 1e-12) & (disc >= 0.0) & (t_side > 0.0)
-            & (z_side >= base_z_m) & (z_side <= top)
+            outside
+            & (a > 1e-12)
+            & (disc >= 0.0)
+            & (t_side > 0.0)
+            & (z_side >= base_z_m)
+            & (z_side <= top)
         )
         t_top = (top - o[:, 2]) / d[:, 2]
         hit_xy = rel + t_top[:, None] * d[:, :2]
         top_ok = (
-            (o[:, 2] > top) & (d[:, 2] < 0.0)
+            (o[:, 2] > top)
+            & (d[:, 2] < 0.0)
             & (hit_xy[:, 0] ** 2 + hit_xy[:, 1] ** 2 <= radius_m**2)
         )
     t = np.full(len(o), np.inf)

@@ -14,6 +14,9 @@ import numpy as np
 from virtr.core.errors import InputError
 from virtr.world.model import WorldMesh
 
+INVALID_TRIANGLE = 0xFFFFFFFF
+"""Triangle index reported for a ray that hits nothing."""
+
 
 @dataclass(frozen=True)
 class RayHits:
@@ -21,7 +24,7 @@ class RayHits:
 
     Attributes:
         t_hit_m: (N,) float32 distance along each (unit) ray to the first hit, inf for a miss.
-        triangle: (N,) int64 index of the hit triangle, -1 for a miss.
+        triangle: (N,) uint32 index of the hit triangle, :data:`INVALID_TRIANGLE` for a miss.
         normal_map: (N, 3) float32 unit geometric normal of the hit triangle in the map frame
             (unoriented: its sign follows the triangle winding); zeros for a miss.
     """
@@ -96,11 +99,9 @@ class MeshRaycaster:
                 map frame minus :attr:`offset_m` and unit directions.
         """
         ans = self._scene.cast_rays(self._o3c.Tensor.from_numpy(rays))
-        prim = ans["primitive_ids"].numpy().astype(np.int64)
-        prim[prim == 0xFFFFFFFF] = -1
         return RayHits(
             t_hit_m=ans["t_hit"].numpy(),
-            triangle=prim,
+            triangle=ans["primitive_ids"].numpy(),
             normal_map=ans["primitive_normals"].numpy(),
         )
 

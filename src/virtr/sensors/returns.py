@@ -38,10 +38,13 @@ def dropout_probability(cfg: LidarConfig, range_m: np.ndarray, cos_inc: np.ndarr
       ``range_dropout_max_prob`` at ``max_range_m``;
     - a constant ``base_dropout_prob``.
     """
-    theta = np.arccos(np.clip(cos_inc, 0.0, 1.0, dtype=np.float32))
-    start = np.float32(np.deg2rad(cfg.grazing_dropout_start_deg))
-    g = np.clip((theta - start) / np.float32(np.pi / 2 - start), 0.0, 1.0)
-    p_graze = g**cfg.grazing_dropout_exponent
+    if cfg.grazing_dropout_start_deg < 90.0:
+        theta = np.arccos(np.clip(cos_inc, 0.0, 1.0, dtype=np.float32))
+        start = np.float32(np.deg2rad(cfg.grazing_dropout_start_deg))
+        g = np.clip((theta - start) / np.float32(np.pi / 2 - start), 0.0, 1.0)
+        p_graze = g**cfg.grazing_dropout_exponent
+    else:
+        p_graze = np.float32(0.0)
     span = max(cfg.max_range_m - cfg.range_dropout_start_m, 1e-9)
     q = np.clip((range_m - cfg.range_dropout_start_m) / np.float32(span), 0.0, 1.0)
     p_range = cfg.range_dropout_max_prob * q * q
@@ -64,7 +67,5 @@ def intensity(
     s = range_m * np.float32(1.0 / cfg.intensity_reference_range_m)
     out = reflectivity * cos_inc / (1.0 + s * s)
     if cfg.intensity_noise_std > 0:
-        out += np.float32(cfg.intensity_noise_std) * rng.standard_normal(
-            len(out), dtype=np.float32
-        )
+        out += np.float32(cfg.intensity_noise_std) * rng.standard_normal(len(out), dtype=np.float32)
     return np.clip(out, 0.0, 1.0, out=out).astype(np.float32, copy=False)
