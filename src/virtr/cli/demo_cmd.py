@@ -44,8 +44,8 @@ def run_demo(args: argparse.Namespace) -> int:
     import shutil
 
     from virtr.sim.drive import DriveConfig, drive_route
-    from virtr.world.preview import render_preview
     from virtr.world.presets import build_world
+    from virtr.world.preview import render_preview
     from virtr.world.store import save_world
 
     out: Path = args.out

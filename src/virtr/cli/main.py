@@ -42,8 +42,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"virtr {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
-        print("virtr: interrupted; outputs already written are complete, others not written",
-              file=sys.stderr)
+        print(
+            "virtr: interrupted; outputs already written are complete, others not written",
+            file=sys.stderr,
+        )
         return 130
 
 

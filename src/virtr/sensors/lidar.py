@@ -150,7 +150,7 @@ class LidarModel:
             )
         validate_pose(T, "trajectory(t) pose T_map_lidar")
         # A trajectory that does not move during the sweep takes the cheaper static path.
-        if np.all(T == T[0]):
+        if np.all(T[0] == T):
             return self._scan(T[0], None, t_cols, stamp_ns, rng)
         return self._scan(None, T, t_cols, stamp_ns, rng)
 

@@ -81,9 +81,7 @@ class DriveResult:
             "completed": self.completed,
             "num_poses": len(self.stamps_ns),
             "num_scans": self.num_scans,
-            "mean_points_per_scan": float(np.mean(self.points_per_scan))
-            if self.num_scans
-            else 0.0,
+            "mean_points_per_scan": float(np.mean(self.points_per_scan)) if self.num_scans else 0.0,
             "mean_wheels_in_contact": float(np.mean(self.wheels_in_contact)),
             "cross_track_rmse_m": float(np.sqrt(np.mean(lat**2))),
             "cross_track_max_m": float(np.max(np.abs(lat))),

@@ -54,7 +54,9 @@ class PurePursuit:
 
     def __init__(self, route_xy_m: np.ndarray, config: FollowerConfig | None = None) -> None:
         self.config = config or FollowerConfig()
-        self.route_xy_m = P.resample(np.asarray(route_xy_m, dtype=np.float64)[:, :2], self.config.spacing_m)
+        self.route_xy_m = P.resample(
+            np.asarray(route_xy_m, dtype=np.float64)[:, :2], self.config.spacing_m
+        )
         self.s_m = P.cumulative_arc_length(self.route_xy_m)
         self.length_m = float(self.s_m[-1])
         self.curvature_per_m = P.curvature_per_m(self.route_xy_m)
@@ -78,7 +80,8 @@ class PurePursuit:
         self.progress_m = max(self.progress_m, self._progress(xy))
         remaining = self.length_m - self.progress_m
         if remaining < c.goal_tolerance_m or (
-            remaining < c.lookahead_m and np.linalg.norm(xy - self.route_xy_m[-1]) < c.goal_tolerance_m
+            remaining < c.lookahead_m
+            and np.linalg.norm(xy - self.route_xy_m[-1]) < c.goal_tolerance_m
         ):
             self.done = True
             return 0.0, 0.0

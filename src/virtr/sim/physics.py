@@ -84,7 +84,7 @@ def build_mjcf(terrain: TerrainSpec, params: WarthogParams, config: PhysicsConfi
             '<mujoco model="warthog_on_terrain">',
             '  <compiler angle="radian" autolimits="true"/>',
             f'  <option timestep="{config.timestep_s:.12g}" integrator="{config.integrator}" '
-            f'solver="Newton" iterations="{config.solver_iterations}" cone="pyramidal"/>',
+            f'solver="Newton" iterations="{config.solver_iterations}" cone="elliptic"/>',
             f"  <asset>{terrain.asset_mjcf()}</asset>",
             "  <worldbody>",
             f"    {terrain.geom_mjcf()}",
