@@ -175,9 +175,12 @@ class LidarModel:
     def _fill_rays(self, T_static: np.ndarray | None, T_cols: np.ndarray | None) -> None:
         """Write origins (shifted map frame) and unit map-frame directions into the buffer."""
         off = self._raycaster.offset_m
+        # Batched (K, B, 3) matmuls stay in numpy's own loops. A plain 2-D (N, 3) @ (3, 3)
+        # goes to multi-threaded OpenBLAS, whose spinning workers then halve Embree's speed
+        # on a 2-core machine.
         if T_cols is None:
             R = T_static[:3, :3].astype(np.float32)
-            np.matmul(self._dirs_lidar_flat, R.T, out=self._rays[:, 3:])
+            np.matmul(self._dirs_lidar, R.T, out=self._rays_d)
             self._rays[:, :3] = (T_static[:3, 3] - off).astype(np.float32)
         else:
             R = np.swapaxes(T_cols[:, :3, :3], 1, 2).astype(np.float32)
@@ -201,40 +204,39 @@ class LidarModel:
             T_all = np.broadcast_to(T_static, (len(t_cols), 4, 4)) if T_cols is None else T_cols
             t_hit, normal, is_ped = self._add_pedestrians(T_all, t_cols, t_hit, normal)
 
-        # True geometry of every return within range.
+        # True geometry of every return within range (1-D gathers only: they are cheap).
         idx = np.flatnonzero((t_hit >= cfg.min_range_m) & (t_hit <= cfg.max_range_m))
+        n = len(idx)
         r_true = t_hit[idx]
-        d_map = self._rays[idx, 3:]
-        cos_inc = np.abs(np.einsum("ij,ij->i", normal[idx], d_map))
+        cos_inc = np.abs(np.einsum("ij,ij->i", normal, self._rays[:, 3:])[idx])
+
+        # Measurement model: dropouts, then range noise; the range limits apply to what the
+        # sensor measures. One uniform draw serves dropout and intensity noise.
+        u = rng.random(2 * n, dtype=np.float32)
+        keep = u[:n] >= dropout_probability(cfg, r_true, cos_inc)
+        r_meas = r_true
+        if cfg.range_noise_std_m > 0:
+            noise = rng.standard_normal(n, dtype=np.float32)
+            r_meas = r_true + np.float32(cfg.range_noise_std_m) * noise
+            keep &= (r_meas >= cfg.min_range_m) & (r_meas <= cfg.max_range_m)
+        sel = np.flatnonzero(keep)
+        idx, r_true, r_meas, cos_inc = idx[sel], r_true[sel], r_meas[sel], cos_inc[sel]
+
+        # Ground-truth labels (evaluation only) and intensity of the surviving returns.
         tri = hits.triangle[idx]
         ped = None if is_ped is None else is_ped[idx]
-        if ped is not None and ped.any():
+        if ped is not None:
             tri = np.where(ped, 0, tri)
         label = self._triangle_labels[tri]
         if ped is not None:
             label[ped] = SemanticLabel.PEDESTRIAN
+        inten = intensity(cfg, r_true, cos_inc, self._reflectivity[label], u[n:][sel])
 
-        # Measurement model: dropouts, then range noise; the range limits apply to what the
-        # sensor measures.
-        keep = rng.random(len(idx), dtype=np.float32) >= dropout_probability(cfg, r_true, cos_inc)
-        r_meas = r_true
-        if cfg.range_noise_std_m > 0:
-            r_meas = r_true + np.float32(cfg.range_noise_std_m) * rng.standard_normal(
-                len(idx), dtype=np.float32
-            )
-            keep &= (r_meas >= cfg.min_range_m) & (r_meas <= cfg.max_range_m)
-        sel = np.flatnonzero(keep)
-        idx, r_true, r_meas, cos_inc, label = (
-            idx[sel],
-            r_true[sel],
-            r_meas[sel],
-            cos_inc[sel],
-            label[sel],
-        )
-        inten = intensity(cfg, r_true, cos_inc, self._reflectivity[label], rng)
+        points = np.take(self._dirs_lidar_flat, idx, axis=0)
+        points *= r_meas[:, None]
         return Scan(
             stamp_ns=int(stamp_ns),
-            points_lidar_m=self._dirs_lidar_flat[idx] * r_meas[:, None],
+            points_lidar_m=points,
             time_offset_s=self._time_flat[idx],
             ring=self._ring_flat[idx],
             intensity=inten,

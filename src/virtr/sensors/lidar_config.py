@@ -74,8 +74,9 @@ class LidarConfig:
     90 turns grazing dropout off."""
 
     grazing_dropout_exponent: float = 2.0
-    """Shape of the grazing dropout: p = ((theta - start) / (90 - start)) ** exponent, so p
-    rises from 0 at the start angle to 1 at 90 degrees (beam parallel to the surface)."""
+    """Shape of the grazing dropout: p = (1 - cos(theta) / cos(start)) ** exponent for an
+    incidence angle theta above the start, so p rises from 0 at the start angle to 1 at 90
+    degrees (beam parallel to the surface)."""
 
     range_dropout_start_m: float = 90.0
     """Range above which returns start to drop (weak echo), metres."""
@@ -98,7 +99,8 @@ class LidarConfig:
     intensity = reflectivity * cos(incidence) / (1 + (range / reference) ** 2)."""
 
     intensity_noise_std: float = 0.01
-    """Standard deviation of Gaussian noise on the intensity (unitless); 0 for none."""
+    """Standard deviation of the (uniform, zero-mean) noise on the intensity, unitless; 0 for
+    none."""
 
     def __post_init__(self) -> None:
         problems = []

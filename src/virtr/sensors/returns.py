@@ -32,17 +32,16 @@ def dropout_probability(cfg: LidarConfig, range_m: np.ndarray, cos_inc: np.ndarr
 
     Three independent causes combine as ``1 - prod(1 - p_i)``:
 
-    - grazing incidence: ``((theta - start) / (90 deg - start)) ** exponent`` above the start
-      angle, reaching 1 when the beam runs parallel to the surface;
+    - grazing incidence: ``(1 - cos(theta) / cos(start)) ** exponent`` above the start angle
+      (theta = incidence angle), reaching 1 when the beam runs parallel to the surface;
     - weak echo at long range: rising quadratically from 0 at ``range_dropout_start_m`` to
       ``range_dropout_max_prob`` at ``max_range_m``;
     - a constant ``base_dropout_prob``.
     """
     if cfg.grazing_dropout_start_deg < 90.0:
-        theta = np.arccos(np.clip(cos_inc, 0.0, 1.0, dtype=np.float32))
-        start = np.float32(np.deg2rad(cfg.grazing_dropout_start_deg))
-        g = np.clip((theta - start) / np.float32(np.pi / 2 - start), 0.0, 1.0)
-        p_graze = g**cfg.grazing_dropout_exponent
+        cos_start = np.float32(np.cos(np.deg2rad(cfg.grazing_dropout_start_deg)))
+        g = np.clip(1.0 - cos_inc / cos_start, 0.0, 1.0)
+        p_graze = g * g if cfg.grazing_dropout_exponent == 2.0 else g**cfg.grazing_dropout_exponent
     else:
         p_graze = np.float32(0.0)
     span = max(cfg.max_range_m - cfg.range_dropout_start_m, 1e-9)
@@ -57,15 +56,17 @@ def intensity(
     range_m: np.ndarray,
     cos_inc: np.ndarray,
     reflectivity: np.ndarray,
-    rng: np.random.Generator,
+    uniform01: np.ndarray,
 ) -> np.ndarray:
     """(N,) float32 intensity in [0, 1]: Lambertian with an inverse-square-like falloff.
 
-    ``I = reflectivity * cos(incidence) / (1 + (range / reference) ** 2)`` plus Gaussian noise
-    of ``intensity_noise_std``, clipped to [0, 1].
+    ``I = reflectivity * cos(incidence) / (1 + (range / reference) ** 2)`` plus zero-mean
+    uniform noise of standard deviation ``intensity_noise_std`` (drawn from ``uniform01``, (N,)
+    samples of U[0, 1); uniform rather than Gaussian because it is cheaper), clipped to [0, 1].
     """
     s = range_m * np.float32(1.0 / cfg.intensity_reference_range_m)
     out = reflectivity * cos_inc / (1.0 + s * s)
     if cfg.intensity_noise_std > 0:
-        out += np.float32(cfg.intensity_noise_std) * rng.standard_normal(len(out), dtype=np.float32)
+        half_width = np.float32(cfg.intensity_noise_std * np.sqrt(3.0))
+        out += (2.0 * half_width) * (uniform01 - np.float32(0.5))
     return np.clip(out, 0.0, 1.0, out=out).astype(np.float32, copy=False)

@@ -22,7 +22,7 @@ Example:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from virtr.sim.warthog import (
     WarthogParams,
     warthog_actuators_mjcf,
     warthog_body_mjcf,
+    warthog_equality_mjcf,
     wheel_speed_targets,
 )
 from virtr.world.model import Heightfield
@@ -46,6 +47,11 @@ class PhysicsConfig:
     """Fixed physics step, seconds; every call to ``step`` advances a whole number of them."""
     integrator: str = "implicitfast"
     """MuJoCo integrator (``implicitfast`` treats the servos' velocity feedback implicitly)."""
+    cone: str = "pyramidal"
+    """MuJoCo friction cone: ``pyramidal`` (~35 % faster here) or ``elliptic``."""
+    impratio: float = 30.0
+    """MuJoCo ratio of friction to normal constraint impedance: > 1 makes tyre friction
+    stiffer, so a parked robot creeps < 1 mm/s down a slope instead of several mm/s."""
     solver_iterations: int = 20
     """Maximum iterations of MuJoCo's Newton constraint solver per step."""
     settle_time_s: float = 1.5
@@ -64,7 +70,13 @@ class PhysicsConfig:
     """Longest stretch of simulated time between checks for leaving the map or diverging, s."""
 
     def __post_init__(self) -> None:
-        for name in ("timestep_s", "settle_time_s", "check_interval_s", "max_obstacle_height_m"):
+        for name in (
+            "timestep_s",
+            "settle_time_s",
+            "check_interval_s",
+            "max_obstacle_height_m",
+            "impratio",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"PhysicsConfig.{name} must be finite and > 0, got {value}")
@@ -73,35 +85,35 @@ class PhysicsConfig:
                 f"PhysicsConfig.integrator {self.integrator!r} unknown; use one of "
                 "'Euler', 'implicit', 'implicitfast', 'RK4'"
             )
+        if self.cone not in ("pyramidal", "elliptic"):
+            raise ConfigError(
+                f"PhysicsConfig.cone must be 'pyramidal' or 'elliptic', got {self.cone!r}"
+            )
         if not 0 <= self.friction_jitter < 1:
             raise ConfigError(f"friction_jitter must be in [0, 1), got {self.friction_jitter}")
 
 
-def build_mjcf(terrain: TerrainSpec, params: WarthogParams, config: PhysicsConfig, tire_friction: float) -> str:
+def build_mjcf(
+    terrain: TerrainSpec, params: WarthogParams, config: PhysicsConfig, tire_friction: float
+) -> str:
     """Complete MJCF model: options, terrain height field, robot and wheel actuators."""
     return "\n".join(
         [
             '<mujoco model="warthog_on_terrain">',
             '  <compiler angle="radian" autolimits="true"/>',
             f'  <option timestep="{config.timestep_s:.12g}" integrator="{config.integrator}" '
-            f'solver="Newton" iterations="{config.solver_iterations}" cone="elliptic"/>',
+            f'solver="Newton" iterations="{config.solver_iterations}" cone="{config.cone}" '
+            f'impratio="{config.impratio:.9g}"/>',
             f"  <asset>{terrain.asset_mjcf()}</asset>",
             "  <worldbody>",
-            f"    {terrain.geom_mjcf()}",
+            f"    {terrain.geom_mjcf(solref=params.tire_solref, solimp=params.tire_solimp)}",
             warthog_body_mjcf(params, tire_friction=tire_friction),
             "  </worldbody>",
+            warthog_equality_mjcf(),
             warthog_actuators_mjcf(params),
             "</mujoco>",
         ]
     )
-
-
-@dataclass
-class _Ids:
-    wheel_geoms: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
-    wheel_qvel: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
-    wheel_qpos: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
-    terrain_geom: int = 0
 
 
 class WarthogSim:
@@ -141,19 +153,10 @@ class WarthogSim:
         self.model = mujoco.MjModel.from_xml_string(self.mjcf)
         self.terrain.upload(self.model)
         self.data = mujoco.MjData(self.model)
-        m = self.model
-        self._ids = _Ids(
-            wheel_geoms=np.array(
-                [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in WHEEL_NAMES]
-            ),
-            wheel_qvel=np.array(
-                [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in WHEEL_NAMES]
-            ),
-            wheel_qpos=np.array(
-                [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in WHEEL_NAMES]
-            ),
-            terrain_geom=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "terrain"),
-        )
+        m, obj = self.model, mujoco.mjtObj
+        joints = [mujoco.mj_name2id(m, obj.mjOBJ_JOINT, n) for n in WHEEL_NAMES]
+        self._wheel_geoms = np.array([mujoco.mj_name2id(m, obj.mjOBJ_GEOM, n) for n in WHEEL_NAMES])
+        self._wheel_dofs = np.array([m.jnt_dofadr[j] for j in joints])
         self._base_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link")
         self._time0_s = 0.0
         self._cmd = (0.0, 0.0)
@@ -246,13 +249,15 @@ class WarthogSim:
         m, d = self.model, self.data
         n_total = int(round(duration_s / self.config.timestep_s))
         chunk = max(1, int(round(self.config.check_interval_s / self.config.timestep_s)))
-        warn = mujoco.mjtWarning.mjWARN_BADQACC
+        W = mujoco.mjtWarning
+        warn = (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)
         while n_total > 0:
             n = min(chunk, n_total)
-            before = d.warning[warn].number
+            before = sum(d.warning[w].number for w in warn)
             mujoco.mj_step(m, d, n)
             n_total -= n
-            if d.warning[warn].number != before or not np.all(np.isfinite(d.qpos)):
+            bad = sum(d.warning[w].number for w in warn) != before
+            if bad or not np.all(np.isfinite(d.qpos)):
                 raise SimulationError(
                     f"physics diverged while {what} at t = {d.time:.3f} s; reduce "
                     "PhysicsConfig.timestep_s or check the terrain for extreme slopes"
@@ -270,7 +275,8 @@ class WarthogSim:
             )
 
     def _terrain_height(self, xy_m: np.ndarray) -> np.ndarray:
-        """(N,) height of MuJoCo's triangulated surface at map xy (N, 2), metres."""
+        """(N,) terrain top surface at map xy (N, 2), metres (bilinear; MuJoCo's triangles
+        agree at the grid samples and differ by at most the cell's curvature between)."""
         return self.heightfield.sample(xy_m, "surface")
 
     # ------------------------------------------------------------------------------ state
@@ -309,7 +315,7 @@ class WarthogSim:
     @property
     def wheel_speeds_radps(self) -> np.ndarray:
         """(4,) wheel angular velocities in rad/s, FL, FR, RL, RR; + rolls forward."""
-        return self.data.qvel[self._ids.wheel_qvel].copy()
+        return self.data.qvel[self._wheel_dofs].copy()
 
     @property
     def wheel_torques_nm(self) -> np.ndarray:
@@ -322,5 +328,5 @@ class WarthogSim:
         if d.ncon == 0:
             return 0
         g = d.contact.geom[: d.ncon]
-        touching = np.isin(self._ids.wheel_geoms, g.ravel())
+        touching = np.isin(self._wheel_geoms, g.ravel())
         return int(np.count_nonzero(touching))

@@ -87,17 +87,26 @@ class TerrainSpec:
         s = " ".join(f"{v:.12g}" for v in self.size)
         return f'<hfield name="{name}" nrow="{self.nrow}" ncol="{self.ncol}" size="{s}"/>'
 
-    def geom_mjcf(self, friction: float = 0.01, name: str = "terrain") -> str:
+    def geom_mjcf(
+        self,
+        friction: float = 0.01,
+        solref: tuple[float, ...] = (0.02, 1.0),
+        solimp: tuple[float, ...] = (0.9, 0.95, 0.001),
+        name: str = "terrain",
+    ) -> str:
         """The world ``<geom type="hfield">`` element (contype 1, conaffinity 2).
 
         MuJoCo combines friction by the maximum of the two geoms, so a small terrain value
-        lets the tyre and hull friction of the robot decide.
+        lets the tyre and hull friction of the robot decide; solref/solimp are averaged, so
+        give the tyre's values to keep the tyre contact as specified.
         """
         p = " ".join(f"{v:.12g}" for v in self.pos_m)
+        sr = " ".join(f"{v:.9g}" for v in solref)
+        si = " ".join(f"{v:.9g}" for v in solimp)
         return (
             f'<geom name="{name}" type="hfield" hfield="{name}" pos="{p}" contype="1" '
-            f'conaffinity="2" condim="3" friction="{friction:.6g} 0.005 0.0001" '
-            'rgba="0.45 0.5 0.4 1"/>'
+            f'conaffinity="2" condim="3" friction="{friction:.6g} 0.005 0.0001" solref="{sr}" '
+            f'solimp="{si}" rgba="0.45 0.5 0.4 1"/>'
         )
 
     def upload(self, model: object, name: str = "terrain") -> None:

@@ -44,6 +44,13 @@ class WarthogParams:
     """Total mass of the robot, wheels included, kg."""
     wheel_mass_kg: float = 12.0
     """Mass of one wheel (tyre + rim + hub), kg; included in ``mass_kg``."""
+    rocker_mass_kg: float = 10.0
+    """Mass of one side's suspension rocker (the frame carrying its two wheels), kg; included
+    in ``mass_kg``."""
+    rocker_range_rad: float = 0.35
+    """Travel limit of each rocker's pitch relative to the chassis, +- rad."""
+    rocker_damping_nm_per_radps: float = 200.0
+    """Viscous damping of the rocker pivots, N m per rad/s (keeps the suspension from ringing)."""
     com_height_m: float = 0.10
     """Height of the chassis centre of mass above base_link (axle height), metres."""
     wheel_radius_m: float = 0.30
@@ -56,22 +63,31 @@ class WarthogParams:
     """Distance between left and right tyre centre planes, metres."""
     max_speed_mps: float = 5.0
     """Top forward speed; wheel speed targets are limited to ``max_speed_mps / wheel_radius_m``."""
-    effective_track_factor: float = 1.5
+    effective_track_factor: float = 1.85
     """Skid-steer ICR expansion: the kinematic track used to turn ``omega`` into a left/right
     wheel speed difference is ``effective_track_factor * track_m``, because the wheels slip
     sideways while turning. Calibrated against this model (see tests/sim)."""
     actuator_time_constant_s: float = 0.08
     """First-order lag between a wheel speed command and the servo's set point, seconds."""
-    wheel_velocity_gain_nm_per_radps: float = 150.0
-    """Proportional gain of each wheel's velocity servo, N m per rad/s of speed error."""
-    max_wheel_torque_nm: float = 150.0
-    """Torque limit of each wheel's drive, N m (so ~2000 N of total traction at the ground)."""
+    wheel_velocity_gain_nm_per_radps: float = 1000.0
+    """Proportional gain of each wheel's velocity servo, N m per rad/s of speed error (stiff,
+    like the motor controllers' closed speed loop: the wheels hold their speed until the
+    torque limit is reached)."""
+    max_wheel_torque_nm: float = 200.0
+    """Torque limit of each wheel's drive, N m: ~2700 N of traction in all, enough to climb
+    ~35 deg if friction allows, as the real robot does."""
     wheel_damping_nm_per_radps: float = 0.5
     """Viscous drivetrain loss at each wheel joint, N m per rad/s."""
     tire_friction: float = 0.8
     """Coulomb friction coefficient between tyre and ground (rubber on asphalt ~0.8)."""
     hull_friction: float = 0.3
     """Friction coefficient between hull and terrain/obstacles."""
+    tire_solref: tuple[float, float] = (0.02, 1.0)
+    """MuJoCo contact solref of the tyres (time constant s, damping ratio)."""
+    tire_solimp: tuple[float, float, float] = (0.0, 0.95, 0.01)
+    """MuJoCo contact solimp of the tyres: impedance rising from 0 to 0.95 over 10 mm of
+    penetration, i.e. a compliant tyre (~4 mm sink at rest). Hard contacts (MuJoCo's default
+    0.9) make the sliding wheels of a skid-steer turn bounce off the ground."""
     lidar_mount_xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.90)
     """Lidar (Ouster OS1) origin in base_link, metres: on a mast, 1.20 m above flat ground."""
     lidar_mount_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -100,10 +116,10 @@ class WarthogParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"WarthogParams.{name} must be a finite number > 0, got {value}")
-        if 4 * self.wheel_mass_kg >= self.mass_kg:
+        if self.chassis_mass_kg <= 0:
             raise ConfigError(
-                f"4 * wheel_mass_kg ({4 * self.wheel_mass_kg} kg) must be below mass_kg "
-                f"({self.mass_kg} kg); the wheels are part of the total mass"
+                f"4 * wheel_mass_kg + 2 * rocker_mass_kg must be below mass_kg ({self.mass_kg} "
+                "kg); wheels and rockers are part of the total mass"
             )
         if not 0 < self.ground_clearance_m < self.chassis_height_m:
             raise ConfigError(
@@ -118,8 +134,8 @@ class WarthogParams:
 
     @property
     def chassis_mass_kg(self) -> float:
-        """Mass of the chassis body alone (total less four wheels), kg."""
-        return self.mass_kg - 4 * self.wheel_mass_kg
+        """Mass of the chassis body alone (total less four wheels and two rockers), kg."""
+        return self.mass_kg - 4 * self.wheel_mass_kg - 2 * self.rocker_mass_kg
 
     @property
     def wheel_positions_base_m(self) -> np.ndarray:
@@ -186,13 +202,18 @@ def _fmt(values: np.ndarray | tuple | list) -> str:
 
 
 def warthog_body_mjcf(params: WarthogParams, tire_friction: float | None = None) -> str:
-    """MJCF ``<body>`` element of the robot (free joint at base_link, four hinged wheels).
+    """MJCF ``<body>`` element of the robot: chassis, two rockers, four wheels.
 
-    Contact geometry: each wheel is a sphere of the tyre radius (robust, smooth contact with
-    height fields, unlike a cylinder, which touches a height field's prisms intermittently),
-    the hull a box from ``ground_clearance_m`` to ``chassis_height_m``. Robot geoms use
-    contype 2 / conaffinity 1 so they collide with the terrain (contype 1 / conaffinity 2) but
-    not with each other. The wheel inertia is that of a solid disc of the tyre's width.
+    Kinematic tree: ``base_link`` (free joint; chassis and hull) carries a left and a right
+    rocker, each pivoting in pitch (hinge about y) at ``(0, +-track/2, 0)``; each rocker
+    carries its front and rear wheel (hinge about y). An equality constraint
+    ``q_left = -q_right`` models the Warthog's differential: the two sides articulate
+    oppositely and the chassis takes their mean pitch, so all four wheels stay on twisted
+    ground. Contact geometry: each wheel is a sphere of the tyre radius (smooth, continuous
+    contact with height fields, unlike a cylinder, which touches a height field's prisms
+    intermittently), the hull a box from ``ground_clearance_m`` to ``chassis_height_m``.
+    Robot geoms use contype 2 / conaffinity 1 so they collide with the terrain (contype 1 /
+    conaffinity 2) but not with each other.
 
     Args:
         tire_friction: tyre friction to write (default ``params.tire_friction``); the
@@ -200,7 +221,7 @@ def warthog_body_mjcf(params: WarthogParams, tire_friction: float | None = None)
     """
     p = params
     mu = p.tire_friction if tire_friction is None else tire_friction
-    r, m_w = p.wheel_radius_m, p.wheel_mass_kg
+    r, m_w, m_r = p.wheel_radius_m, p.wheel_mass_kg, p.rocker_mass_kg
     m_c = p.chassis_mass_kg
     hull_len = p.chassis_length_m
     hull_wid = p.track_m - p.wheel_width_m
@@ -213,7 +234,8 @@ def warthog_body_mjcf(params: WarthogParams, tire_friction: float | None = None)
     I_c = (m_c / 12.0 * (Ly**2 + Lz**2), m_c / 12.0 * (Lx**2 + Lz**2), m_c / 12.0 * (Lx**2 + Ly**2))
     I_axle = 0.5 * m_w * r * r
     I_side = m_w * (3 * r * r + p.wheel_width_m**2) / 12.0
-    lidar = p.lidar_mount_xyz_m
+    I_rock = m_r * p.wheelbase_m**2 / 12.0
+    a = p.wheelbase_m / 2.0
     lines = [
         '<body name="base_link" pos="0 0 0">',
         '  <freejoint name="root"/>',
@@ -221,21 +243,41 @@ def warthog_body_mjcf(params: WarthogParams, tire_friction: float | None = None)
         f'  <geom name="hull" type="box" size="{_fmt(hull_half)}" pos="0 0 {hull_z:.9g}" '
         f'contype="2" conaffinity="1" condim="3" friction="{p.hull_friction:.9g} 0.005 0.0001" '
         'mass="0" rgba="0.85 0.75 0.1 1"/>',
-        f'  <site name="lidar" pos="{_fmt(lidar)}" size="0.05"/>',
+        f'  <site name="lidar" pos="{_fmt(p.lidar_mount_xyz_m)}" size="0.05"/>',
     ]
-    for name, pos in zip(WHEEL_NAMES, p.wheel_positions_base_m, strict=True):
+    for side, y in (("left", p.track_m / 2.0), ("right", -p.track_m / 2.0)):
         lines += [
-            f'  <body name="{name}" pos="{_fmt(pos)}">',
-            f'    <joint name="{name}" type="hinge" axis="0 1 0" '
-            f'damping="{p.wheel_damping_nm_per_radps:.9g}"/>',
-            f'    <inertial pos="0 0 0" mass="{m_w:.9g}" '
-            f'diaginertia="{I_side:.9g} {I_axle:.9g} {I_side:.9g}"/>',
-            f'    <geom name="{name}" type="sphere" size="{r:.9g}" contype="2" conaffinity="1" '
-            f'condim="3" friction="{mu:.9g} 0.005 0.0001" mass="0" rgba="0.1 0.1 0.1 1"/>',
-            "  </body>",
+            f'  <body name="rocker_{side}" pos="0 {y:.9g} 0">',
+            f'    <joint name="rocker_{side}" type="hinge" axis="0 1 0" limited="true" '
+            f'range="{-p.rocker_range_rad:.9g} {p.rocker_range_rad:.9g}" '
+            f'damping="{p.rocker_damping_nm_per_radps:.9g}"/>',
+            f'    <inertial pos="0 0 0" mass="{m_r:.9g}" '
+            f'diaginertia="{0.1 * I_rock:.9g} {I_rock:.9g} {I_rock:.9g}"/>',
         ]
+        for name, x in ((f"wheel_f{side[0]}", a), (f"wheel_r{side[0]}", -a)):
+            lines += [
+                f'    <body name="{name}" pos="{x:.9g} 0 0">',
+                f'      <joint name="{name}" type="hinge" axis="0 1 0" '
+                f'damping="{p.wheel_damping_nm_per_radps:.9g}"/>',
+                f'      <inertial pos="0 0 0" mass="{m_w:.9g}" '
+                f'diaginertia="{I_side:.9g} {I_axle:.9g} {I_side:.9g}"/>',
+                f'      <geom name="{name}" type="sphere" size="{r:.9g}" contype="2" '
+                f'conaffinity="1" condim="3" friction="{mu:.9g} 0.005 0.0001" '
+                f'solref="{_fmt(p.tire_solref)}" solimp="{_fmt(p.tire_solimp)}" mass="0" '
+                'rgba="0.1 0.1 0.1 1"/>',
+                "    </body>",
+            ]
+        lines.append("  </body>")
     lines.append("</body>")
     return "\n".join(lines)
+
+
+def warthog_equality_mjcf() -> str:
+    """MJCF ``<equality>`` element: the differential coupling ``q_left = -q_right``."""
+    return (
+        '<equality><joint name="differential" joint1="rocker_left" joint2="rocker_right" '
+        'polycoef="0 -1 0 0 0"/></equality>'
+    )
 
 
 def warthog_actuators_mjcf(params: WarthogParams) -> str:
@@ -247,7 +289,11 @@ def warthog_actuators_mjcf(params: WarthogParams) -> str:
     command in rad/s, ``act`` the lagged set point.
     """
     p = params
-    kv, tau, lim = p.wheel_velocity_gain_nm_per_radps, p.actuator_time_constant_s, p.max_wheel_speed_radps
+    kv, tau, lim = (
+        p.wheel_velocity_gain_nm_per_radps,
+        p.actuator_time_constant_s,
+        p.max_wheel_speed_radps,
+    )
     lines = ["<actuator>"]
     for name in WHEEL_NAMES:
         lines.append(
