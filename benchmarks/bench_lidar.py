@@ -5,12 +5,14 @@ synthetic site of about one million triangles (bumpy ground grid plus boxes). Pr
 of a static scan, of a scan taken while moving (per-column poses), and a breakdown into ray
 generation, Embree cast and post-processing.
 
-Run: ``python benchmarks/bench_lidar.py [--repeats 20] [--preset os1-128]``
+Run: ``python benchmarks/bench_lidar.py [--repeats 20] [--preset os1-128] [--synthetic]
+[--pedestrians N]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -50,13 +52,20 @@ def synthetic_site(seed: int = 0, ground_cells: int = 670, boxes: int = 1500):
     return WorldMesh(V, F, np.zeros((len(V), 3), np.uint8), np.concatenate(labels))
 
 
-def load_world():
-    """The parking preset if available, else the synthetic site; returns (world, name)."""
+def load_world(synthetic: bool, pedestrians: int):
+    """The parking preset if available (else the synthetic site); returns (world, name)."""
     try:
         from virtr.world.presets import build_world  # type: ignore[import-not-found]
     except ImportError:
+        synthetic = True
+    if synthetic:
         return synthetic_site(), "synthetic ~1M triangles"
     world = build_world("parking")
+    if pedestrians:
+        from virtr.world.changes import RepeatDayConfig, apply_repeat_day
+
+        world = apply_repeat_day(world, RepeatDayConfig(pedestrians=pedestrians), seed=1)
+        return world, f"parking preset, repeat day with {len(world.pedestrians)} pedestrians"
     return world, "parking preset"
 
 
@@ -78,11 +87,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--preset", default="os1-128")
+    parser.add_argument("--synthetic", action="store_true", help="use the synthetic site")
+    parser.add_argument("--pedestrians", type=int, default=0, help="repeat-day pedestrians")
     args = parser.parse_args()
 
     from virtr.sensors import LidarModel
 
-    world, name = load_world()
+    world, name = load_world(args.synthetic, args.pedestrians)
     mesh = getattr(world, "mesh", world)
     t0 = time.perf_counter()
     lidar = LidarModel(world, args.preset)
@@ -108,7 +119,13 @@ def main() -> None:
             t = time.perf_counter()
             fn()
             ts.append(time.perf_counter() - t)
+        best.append(float(np.min(ts) * 1e3))
         return float(np.median(ts) * 1e3)
+
+    best: list[float] = []
+    load = os.getloadavg()[0]
+    if load > 0.5:
+        print(f"warning: load average {load:.2f}; other processes share the CPUs, times inflate")
 
     n_pts = lidar.scan_static(T0, 0.0, 0, rng).num_points
     ms_static = timed(lambda: lidar.scan_static(T0, 0.0, 0, rng))
@@ -116,8 +133,9 @@ def main() -> None:
     ms_fill = timed(lambda: lidar._fill_rays(None, moving(lidar.column_time_offsets_s)))
     ms_cast = timed(lambda: lidar._raycaster.cast_buffer(lidar._rays))
     print(f"returns per scan: {n_pts:,}")
-    print(f"static scan : {ms_static:6.1f} ms/scan (median of {args.repeats})")
-    print(f"moving scan : {ms_moving:6.1f} ms/scan (median of {args.repeats})")
+    n = args.repeats
+    print(f"static scan : {ms_static:6.1f} ms/scan (median of {n}; best {best[0]:.1f})")
+    print(f"moving scan : {ms_moving:6.1f} ms/scan (median of {n}; best {best[1]:.1f})")
     print(f"  ray generation (moving) {ms_fill:5.1f} ms, Embree cast {ms_cast:5.1f} ms, ")
     print(f"  post-processing ~{ms_moving - ms_fill - ms_cast:5.1f} ms")
 

@@ -111,8 +111,10 @@ class LidarModel:
         self._ring_flat = np.tile(np.arange(B, dtype=np.uint16), K)
         self._time_flat = np.repeat(self.column_time_offsets_s.astype(np.float32), B)
         self._rays = np.empty((K * B, 6), dtype=np.float32)
-        self._rays_o = self._rays[:, :3].reshape(K, B, 3)
         self._rays_d = self._rays[:, 3:].reshape(K, B, 3)
+        # Origins seen as one 12-byte item per ray: a broadcast copy of (K, 1) items is twice
+        # as fast as a (K, 1, 3) -> (K, B, 3) float copy.
+        self._rays_o12 = self._rays.view(np.dtype([("o", "V12"), ("d", "V12")])).reshape(K, B)["o"]
 
     # -- public API -----------------------------------------------------------------------
 
@@ -181,11 +183,12 @@ class LidarModel:
         if T_cols is None:
             R = T_static[:3, :3].astype(np.float32)
             np.matmul(self._dirs_lidar, R.T, out=self._rays_d)
-            self._rays[:, :3] = (T_static[:3, 3] - off).astype(np.float32)
+            o = np.ascontiguousarray(np.broadcast_to(T_static[:3, 3] - off, (1, 3)), np.float32)
         else:
             R = np.swapaxes(T_cols[:, :3, :3], 1, 2).astype(np.float32)
             np.matmul(self._dirs_lidar, R, out=self._rays_d)
-            self._rays_o[:] = (T_cols[:, None, :3, 3] - off).astype(np.float32)
+            o = np.ascontiguousarray(T_cols[:, :3, 3] - off, dtype=np.float32)
+        np.copyto(self._rays_o12, o.view("V12").reshape(-1, 1))
 
     def _scan(
         self,
@@ -208,12 +211,16 @@ class LidarModel:
         idx = np.flatnonzero((t_hit >= cfg.min_range_m) & (t_hit <= cfg.max_range_m))
         n = len(idx)
         r_true = t_hit[idx]
-        cos_inc = np.abs(np.einsum("ij,ij->i", normal, self._rays[:, 3:])[idx])
+        d = self._rays[:, 3:]
+        dot = normal[:, 0] * d[:, 0]  # column-wise products beat einsum on (N, 3) here
+        dot += normal[:, 1] * d[:, 1]
+        dot += normal[:, 2] * d[:, 2]
+        cos_inc = np.abs(dot[idx])
 
         # Measurement model: dropouts, then range noise; the range limits apply to what the
-        # sensor measures. One uniform draw serves dropout and intensity noise.
-        u = rng.random(2 * n, dtype=np.float32)
-        keep = u[:n] >= dropout_probability(cfg, r_true, cos_inc)
+        # sensor measures.
+        u = rng.random(n, dtype=np.float32)
+        keep = u >= dropout_probability(cfg, r_true, cos_inc)
         r_meas = r_true
         if cfg.range_noise_std_m > 0:
             noise = rng.standard_normal(n, dtype=np.float32)
@@ -230,7 +237,9 @@ class LidarModel:
         label = self._triangle_labels[tri]
         if ped is not None:
             label[ped] = SemanticLabel.PEDESTRIAN
-        inten = intensity(cfg, r_true, cos_inc, self._reflectivity[label], u[n:][sel])
+        inten = intensity(
+            cfg, r_true, cos_inc, self._reflectivity[label], rng.random(len(idx), dtype=np.float32)
+        )
 
         points = np.take(self._dirs_lidar_flat, idx, axis=0)
         points *= r_meas[:, None]

@@ -69,11 +69,11 @@ class LidarConfig:
     range_noise_std_m: float = 0.02
     """Standard deviation of the Gaussian noise added along the beam, metres; 0 for none."""
 
-    grazing_dropout_start_deg: float = 65.0
+    grazing_dropout_start_deg: float = 80.0
     """Incidence angle (beam vs surface normal) above which returns start to drop, degrees;
     90 turns grazing dropout off."""
 
-    grazing_dropout_exponent: float = 2.0
+    grazing_dropout_exponent: float = 3.0
     """Shape of the grazing dropout: p = (1 - cos(theta) / cos(start)) ** exponent for an
     incidence angle theta above the start, so p rises from 0 at the start angle to 1 at 90
     degrees (beam parallel to the surface)."""

@@ -41,7 +41,8 @@ def dropout_probability(cfg: LidarConfig, range_m: np.ndarray, cos_inc: np.ndarr
     if cfg.grazing_dropout_start_deg < 90.0:
         cos_start = np.float32(np.cos(np.deg2rad(cfg.grazing_dropout_start_deg)))
         g = np.clip(1.0 - cos_inc / cos_start, 0.0, 1.0)
-        p_graze = g * g if cfg.grazing_dropout_exponent == 2.0 else g**cfg.grazing_dropout_exponent
+        e = cfg.grazing_dropout_exponent
+        p_graze = g * g * g if e == 3.0 else (g * g if e == 2.0 else g**e)  # pow is slow
     else:
         p_graze = np.float32(0.0)
     span = max(cfg.max_range_m - cfg.range_dropout_start_m, 1e-9)
