@@ -7,6 +7,7 @@ rasterise the terrain and the objects' footprints into the heightfield.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass
@@ -14,14 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from virtr.core.config import config_to_dict
-from virtr.core.errors import ConfigError
+from virtr.core.errors import ConfigError, DataError
 from virtr.core.labels import SemanticLabel
 from virtr.core.path import arc_length
 from virtr.world.model import Heightfield, World, WorldMesh
 from virtr.world.objects import Footprint, ObjectContext, Part, object_geometry
 from virtr.world.primitives import grid_faces
-from virtr.world.routes import point_at
-from virtr.world.scene import SceneDescription, scene_to_dict
+from virtr.world.scene import SceneDescription
+from virtr.world.scene_json import scene_from_dict, scene_to_dict
 from virtr.world.terrain import CURB_RGB, MATERIAL_NAMES, MATERIALS, TerrainField
 
 
@@ -71,7 +72,9 @@ def _context(scene: SceneDescription, tf: TerrainField, cfg: WorldConfig) -> Obj
 
 
 def _ground_part(scene: SceneDescription, tf: TerrainField, cfg: WorldConfig) -> Part:
-    x0, y0, x1, y1 = np.asarray(scene.extent_xy_m, dtype=np.float64) + np.array([-1, -1, 1, 1]) * cfg.margin_m
+    x0, y0, x1, y1 = (
+        np.asarray(scene.extent_xy_m, dtype=np.float64) + np.array([-1, -1, 1, 1]) * cfg.margin_m
+    )
     s = cfg.ground_spacing_m
     nx = int(math.ceil((x1 - x0) / s)) + 1
     ny = int(math.ceil((y1 - y0) / s)) + 1
@@ -80,13 +83,13 @@ def _ground_part(scene: SceneDescription, tf: TerrainField, cfg: WorldConfig) ->
     t = tf.evaluate(xy)
     col = tf.colors(xy, t)
     # curbs: vertices on the high side of an offset step
-    O = t.offset_m.reshape(nx, ny)
-    lo = O.copy()
-    lo[1:] = np.minimum(lo[1:], O[:-1])
-    lo[:-1] = np.minimum(lo[:-1], O[1:])
-    lo[:, 1:] = np.minimum(lo[:, 1:], O[:, :-1])
-    lo[:, :-1] = np.minimum(lo[:, :-1], O[:, 1:])
-    curb_v = ((O - lo) > 0.04).ravel() & ~t.snow
+    off_g = t.offset_m.reshape(nx, ny)
+    lo = off_g.copy()
+    lo[1:] = np.minimum(lo[1:], off_g[:-1])
+    lo[:-1] = np.minimum(lo[:-1], off_g[1:])
+    lo[:, 1:] = np.minimum(lo[:, 1:], off_g[:, :-1])
+    lo[:, :-1] = np.minimum(lo[:, :-1], off_g[:, 1:])
+    curb_v = ((off_g - lo) > 0.04).ravel() & ~t.snow
     col[curb_v] = CURB_RGB * (0.92 + 0.08 * (col[curb_v].mean(axis=1, keepdims=True) / 128.0))
     f = grid_faces(nx - 1, ny - 1)
     # labels from the material and snow at quad centres (both triangles of a quad share them)
@@ -104,20 +107,19 @@ def _ground_part(scene: SceneDescription, tf: TerrainField, cfg: WorldConfig) ->
 
 
 def marker_part(
-    tf: TerrainField, markers: tuple, route_xy_m: np.ndarray, color: str = "white"
+    tf: TerrainField, markers: tuple, yaws_rad: list | None = None, color: str = "white"
 ) -> Part | None:
-    """Flat squares aligned with the route, 1 cm above the (snowy) ground, label MARKING.
+    """Flat squares (yawed like the route), 1 cm above the (snowy) ground, label MARKING.
 
     Returns None when there are no markers.
     """
     if not markers:
         return None
     rgb = np.asarray(MARKER_RGB.get(color, MARKER_RGB["white"]), dtype=np.float64)
-    _, tang = point_at(route_xy_m, np.array([m.route_arc_length_m for m in markers]))
     verts, faces = [], []
     for k, m in enumerate(markers):
         c = np.asarray(m.position_m, dtype=np.float64)[:2]
-        yaw = math.atan2(tang[k, 1], tang[k, 0])
+        yaw = float(yaws_rad[k]) if yaws_rad is not None and k < len(yaws_rad) else 0.0
         h = m.size_m / 2
         ca, sa = math.cos(yaw), math.sin(yaw)
         loc = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
@@ -130,7 +132,9 @@ def marker_part(
                 np.full(2 * len(markers), SemanticLabel.MARKING, dtype=np.uint8))  # fmt: skip
 
 
-def _rasterise(hf_ground: np.ndarray, origin: np.ndarray, res: float, fps: list[Footprint]) -> np.ndarray:
+def _rasterise(
+    hf_ground: np.ndarray, origin: np.ndarray, res: float, fps: list[Footprint]
+) -> np.ndarray:
     surf = hf_ground.copy()
     H, W = surf.shape
     for fp in fps:
@@ -148,7 +152,9 @@ def _rasterise(hf_ground: np.ndarray, origin: np.ndarray, res: float, fps: list[
         r1 = min(H, int(math.ceil((cy + rad - origin[1]) / res)) + 1)
         if c0 >= c1 or r0 >= r1:
             continue
-        gx, gy = np.meshgrid(origin[0] + res * np.arange(c0, c1), origin[1] + res * np.arange(r0, r1))
+        gx, gy = np.meshgrid(
+            origin[0] + res * np.arange(c0, c1), origin[1] + res * np.arange(r0, r1)
+        )
         dx, dy = gx - cx, gy - cy
         if kind == "rect":
             ca, sa = math.cos(yaw), math.sin(yaw)
@@ -186,7 +192,38 @@ def build_heightfield(scene: SceneDescription, config: WorldConfig | None = None
     gx, gy = np.meshgrid(origin[0] + r * np.arange(W), origin[1] + r * np.arange(H))
     ground = tf.height(np.column_stack([gx.ravel(), gy.ravel()])).reshape(H, W)
     surface = _rasterise(ground, origin, r, footprints)
-    return Heightfield(origin_xy_m=origin, resolution_m=float(r), ground_z_m=ground, surface_z_m=surface)
+    return Heightfield(
+        origin_xy_m=origin, resolution_m=float(r), ground_z_m=ground, surface_z_m=surface
+    )
+
+
+def append_parts(mesh: WorldMesh, parts: list[Part]) -> WorldMesh:
+    """The mesh with extra parts appended (existing triangles keep their indices)."""
+    tri = mesh.triangles.astype(np.int64)
+    base = Part(mesh.vertices_m, tri, mesh.vertex_colors.astype(np.float64), mesh.triangle_labels)
+    return _concat([base, *parts])
+
+
+def scene_of(world: World) -> SceneDescription:
+    """The scene description a world was built from (kept in ``world.metadata["scene"]``).
+
+    Raises:
+        DataError: the world carries no scene description (not built by virtr.world).
+    """
+    d = world.metadata.get("scene")
+    if not isinstance(d, dict):
+        raise DataError(
+            f"world {world.name!r} has no scene description in its metadata, so it cannot be "
+            "changed or rebuilt; generate it with virtr.world.build_world"
+        )
+    return scene_from_dict(d)
+
+
+def config_of(world: World) -> WorldConfig:
+    """The :class:`WorldConfig` a world was built with (defaults if not recorded)."""
+    d = world.metadata.get("config") or {}
+    names = {f.name for f in dataclasses.fields(WorldConfig)}
+    return WorldConfig(**{k: v for k, v in d.items() if k in names})
 
 
 def _concat(parts: list[Part]) -> WorldMesh:
@@ -216,11 +253,23 @@ def build_from_scene(scene: SceneDescription, config: WorldConfig | None = None)
         p, fp = object_geometry(o, ctx)
         parts.extend(p)
         fps.extend(fp)
-    mp = marker_part(tf, scene.markers, scene.route_xy_m, scene.notes.get("marker_color", "white"))
+    mp = marker_part(
+        tf,
+        scene.markers,
+        scene.notes.get("marker_yaw_rad"),
+        scene.notes.get("marker_color", "white"),
+    )
     if mp is not None:
         parts.append(mp)
     mesh = _concat(parts)
     hf = build_heightfield(scene, cfg, footprints=fps)
+    return assemble_world(scene, mesh, hf, cfg)
+
+
+def assemble_world(
+    scene: SceneDescription, mesh: WorldMesh, hf: Heightfield, cfg: WorldConfig
+) -> World:
+    """A :class:`World` from its parts, with metadata (counts, route length, scene, config)."""
     counts = Counter(o.kind for o in scene.objects)
     lab_counts = np.bincount(mesh.triangle_labels, minlength=len(SemanticLabel))
     route = np.asarray(scene.route_xy_m, dtype=np.float64)

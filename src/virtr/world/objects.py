@@ -78,7 +78,9 @@ def _building(o: Building, ctx: ObjectContext) -> tuple[list[Part], list[Footpri
     hx, hy = o.size_xy_m[0] / 2, o.size_xy_m[1] / 2
     cx, cy = o.center_xy_m
     z0 = _base_z(ctx, cx, cy, hx, hy, o.yaw_rad)
-    v, f, u, w, roof = pr.box_surface((cx, cy), (hx, hy), o.yaw_rad, z0 - 0.3, z0 + o.height_m, ctx.facade_cell_m)
+    v, f, u, w, roof = pr.box_surface(
+        (cx, cy), (hx, hy), o.yaw_rad, z0 - 0.3, z0 + o.height_m, ctx.facade_cell_m
+    )
     sd = ctx.seed * 1000 + o.uid
     wall = np.asarray(o.wall_rgb, float)[None] * (
         1.0 + 0.10 * _tex(u, w, sd, 4.0)[:, None] + 0.06 * _tex(u, w, sd + 1, 0.8)[:, None]
@@ -105,7 +107,9 @@ def _block(o: Block, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     hx, hy = o.size_xy_m[0] / 2, o.size_xy_m[1] / 2
     cx, cy = o.center_xy_m
     z0 = _base_z(ctx, cx, cy, hx, hy, o.yaw_rad)
-    v, f, u, w, _ = pr.box_surface((cx, cy), (hx, hy), o.yaw_rad, z0 - 0.05, z0 + o.height_m, ctx.object_cell_m)
+    v, f, u, w, _ = pr.box_surface(
+        (cx, cy), (hx, hy), o.yaw_rad, z0 - 0.05, z0 + o.height_m, ctx.object_cell_m
+    )
     sd = ctx.seed * 1000 + o.uid
     col = np.asarray(o.rgb, float)[None] * (1.0 + 0.15 * _tex(u, w, sd, 0.6)[:, None])
     label = L[o.label.upper()]
@@ -119,7 +123,9 @@ def _car(o: Car, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     body_top = z0 + 0.58 * o.height_m
     sd = ctx.seed * 1000 + o.uid
     paint = np.asarray(o.rgb, float)[None]
-    v1, f1, u1, w1, r1 = pr.box_surface((cx, cy), (hx, hy), o.yaw_rad, z0 - 0.05, body_top, ctx.object_cell_m)
+    v1, f1, u1, w1, r1 = pr.box_surface(
+        (cx, cy), (hx, hy), o.yaw_rad, z0 - 0.05, body_top, ctx.object_cell_m
+    )
     c1 = paint * (1.0 + 0.06 * _tex(u1, w1, sd, 1.0)[:, None])
     c1 = np.where(((w1 < 0.35) & ~r1)[:, None], np.array([[35.0, 35.0, 38.0]]), c1)
     # cabin, shifted slightly rearward along the car's x axis
@@ -127,7 +133,12 @@ def _car(o: Car, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     off = -0.15 * o.length_m
     ccx, ccy = cx + c * off, cy + s * off
     v2, f2, u2, w2, r2 = pr.box_surface(
-        (ccx, ccy), (0.27 * o.length_m, 0.45 * o.width_m), o.yaw_rad, body_top - 0.02, z0 + o.height_m, ctx.object_cell_m
+        (ccx, ccy),
+        (0.27 * o.length_m, 0.45 * o.width_m),
+        o.yaw_rad,
+        body_top - 0.02,
+        z0 + o.height_m,
+        ctx.object_cell_m,
     )
     c2 = paint * (1.0 + 0.06 * _tex(u2, w2, sd + 1, 1.0)[:, None])
     glass = (~r2) & (w2 > 0.06) & (w2 < (o.height_m - 0.58 * o.height_m) - 0.04)
@@ -144,7 +155,9 @@ def _tree(o: Tree, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     z0 = float(ctx.height_bare(np.array([[cx, cy]]))[0])
     sd = ctx.seed * 1000 + o.uid
     zc = z0 + o.trunk_height_m + 0.85 * o.crown_half_height_m
-    v1, f1, u1, w1 = pr.cylinder_surface((cx, cy), o.trunk_radius_m, z0 - 0.1, zc, 8, ctx.object_cell_m * 2)
+    v1, f1, u1, w1 = pr.cylinder_surface(
+        (cx, cy), o.trunk_radius_m, z0 - 0.1, zc, 8, ctx.object_cell_m * 2
+    )
     bark = np.array([[92.0, 68.0, 48.0]]) * (1.0 + 0.2 * _tex(u1 * 4, w1, sd, 0.5)[:, None])
     radii = (o.crown_radius_m, o.crown_radius_m, o.crown_half_height_m)
     v2, f2, d2 = pr.ellipsoid((cx, cy, zc), radii, ctx.crown_subdivisions, 0.12, sd)
@@ -152,7 +165,10 @@ def _tree(o: Tree, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     shade = 0.75 + 0.35 * (d2[:, 2] + 1) / 2
     green = np.array([[52.0, 96.0, 38.0]]) * (shade * (0.8 + 0.4 * leaf))[:, None]
     green[:, 0] += 25 * hash_uniform(np.arange(len(v2)), np.ones(len(v2)), sd)
-    fp = [("disc", cx, cy, o.trunk_radius_m, zc), ("ellipsoid", cx, cy, o.crown_radius_m, zc, o.crown_half_height_m)]
+    fp = [
+        ("disc", cx, cy, o.trunk_radius_m, zc),
+        ("ellipsoid", cx, cy, o.crown_radius_m, zc, o.crown_half_height_m),
+    ]
     return [_part(v1, f1, bark, L.VEGETATION), _part(v2, f2, green, L.VEGETATION)], fp
 
 
@@ -188,7 +204,14 @@ def _fence(o: Fence, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
         yaw = math.atan2(d[1], d[0])
         mid = (a + b) / 2
         z0 = _base_z(ctx, mid[0], mid[1], seg / 2, o.thickness_m, yaw)
-        v, f, u, w, r = pr.box_surface(tuple(mid), (seg / 2, o.thickness_m / 2), yaw, z0 - 0.1, z0 + o.height_m, ctx.object_cell_m)
+        v, f, u, w, r = pr.box_surface(
+            tuple(mid),
+            (seg / 2, o.thickness_m / 2),
+            yaw,
+            z0 - 0.1,
+            z0 + o.height_m,
+            ctx.object_cell_m,
+        )
         mesh_ = (np.abs(((u + w) % 0.5) - 0.25) < 0.06) | (np.abs(((u - w) % 0.5) - 0.25) < 0.06)
         col = np.where(mesh_[:, None], 118.0, 165.0) * np.ones((1, 3))
         col = col * (1.0 + 0.1 * _tex(u, w, sd + k, 1.5)[:, None])
@@ -198,7 +221,9 @@ def _fence(o: Fence, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
         for t in np.linspace(0.0, 1.0, n_posts + 1)[:-1]:
             q = a + t * d
             zq = float(ctx.height_bare(q[None])[0])
-            vp, fp_, _, _, _ = pr.box_surface(tuple(q), (0.05, 0.05), yaw, zq - 0.1, zq + o.height_m + 0.05, 0.6)
+            vp, fp_, _, _, _ = pr.box_surface(
+                tuple(q), (0.05, 0.05), yaw, zq - 0.1, zq + o.height_m + 0.05, 0.6
+            )
             parts.append(_part(vp, fp_, np.full((len(vp), 3), 80.0), L.FENCE))
     return parts, fps
 
@@ -206,7 +231,12 @@ def _fence(o: Fence, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
 def _dome(o: Dome, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     cx, cy = o.center_xy_m
     R = o.radius_m
-    ring = np.column_stack([cx + R * np.cos(np.linspace(0, 2 * np.pi, 16)), cy + R * np.sin(np.linspace(0, 2 * np.pi, 16))])
+    ring = np.column_stack(
+        [
+            cx + R * np.cos(np.linspace(0, 2 * np.pi, 16)),
+            cy + R * np.sin(np.linspace(0, 2 * np.pi, 16)),
+        ]
+    )
     z0 = float(np.min(ctx.height_bare(ring))) - 0.2
     v, f, lat, lon = pr.hemisphere((cx, cy), R, z0, ctx.dome_cell_m)
     sd = ctx.seed * 1000 + o.uid

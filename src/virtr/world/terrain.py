@@ -62,6 +62,24 @@ def distance_to_polyline(path_xy_m: np.ndarray, xy_m: np.ndarray) -> np.ndarray:
     q = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
     if len(p) == 1:
         return np.linalg.norm(q - p[0], axis=1)
+    if len(q) * (len(p) - 1) <= 400_000:
+        a, d = p[:-1], np.diff(p, axis=0)
+        L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+        rel = q[:, None, :] - a[None]
+        t = np.clip(np.einsum("nki,ki->nk", rel, d) / L2, 0.0, 1.0)
+        diff = rel - t[..., None] * d
+        return np.sqrt(np.min(np.einsum("nki,nki->nk", diff, diff), axis=1))
+    if len(p) > 24:
+        # long polylines: nearest point of a 5 cm resampling (error < 2.5 cm at the line,
+        # < 1 mm beyond 1.5 m), via a KD-tree
+        from scipy.spatial import cKDTree
+
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        n = np.maximum(1, np.ceil(seg / 0.05).astype(int))
+        t = np.concatenate([np.arange(k) / k for k in n])
+        i = np.repeat(np.arange(len(seg)), n)
+        dense = np.vstack([p[i] + t[:, None] * (p[i + 1] - p[i]), p[-1:]])
+        return cKDTree(dense).query(q, workers=-1)[0]
     best = np.full(len(q), np.inf)
     for a, b in zip(p[:-1], p[1:], strict=True):
         d = b - a

@@ -49,8 +49,13 @@ def parking_row(
     for k in range(n_stalls + 1):
         p = a + d * stall_width_m * k
         paint.append(
-            Paint(uid(), tuple(p - nose * stall_depth_m / 2), tuple(p + nose * stall_depth_m / 2),
-                  0.12, paint_rgb)  # fmt: skip
+            Paint(
+                uid(),
+                tuple(p - nose * stall_depth_m / 2),
+                tuple(p + nose * stall_depth_m / 2),
+                0.12,
+                paint_rgb,
+            )  # fmt: skip
         )
     occupied = rng.random(n_stalls) < occupancy
     colors = rng.integers(0, len(CAR_COLORS), n_stalls)
@@ -94,10 +99,10 @@ def scatter_trees(
         if placed and np.min(np.linalg.norm(np.asarray(placed) - xy[i], axis=1)) < min_spacing_m:
             continue
         placed.append(xy[i])
-        trees.append(
-            Tree(uid(), (float(xy[i, 0]), float(xy[i, 1])), float(rng.uniform(0.15, 0.3)),
-                 float(rng.uniform(1.6, 2.6)), float(crown[i]), float(crown[i] * rng.uniform(0.9, 1.3)))
-        )  # fmt: skip
+        trunk_r, trunk_h = float(rng.uniform(0.15, 0.3)), float(rng.uniform(1.6, 2.6))
+        half_h = float(crown[i] * rng.uniform(0.9, 1.3))
+        xy_i = (float(xy[i, 0]), float(xy[i, 1]))
+        trees.append(Tree(uid(), xy_i, trunk_r, trunk_h, float(crown[i]), half_h))
     return trees
 
 
@@ -109,8 +114,8 @@ def lamps_along(
     keep_clear: list[tuple[np.ndarray, float]],
 ) -> list[Pole]:
     """Lamp posts every ``every_m`` beside a route, alternating sides, kept clear of polylines."""
-    from virtr.world.routes import point_at
     from virtr.core.path import arc_length
+    from virtr.world.routes import point_at
 
     s = np.arange(every_m / 2, arc_length(route_xy_m), every_m)
     xy, t = point_at(route_xy_m, s)

@@ -71,8 +71,9 @@ def scene(seed: int) -> SceneDescription:
     cars, paint, free = parking_row(uid, rng, (22.0, -29.0), (0.0, 1.0), 9, 2.6, 5.0, 0.0, 0.7)
     objects += cars + paint
     for y in (-28.0, -20.0, -12.0, -4.0):
-        objects.append(Tree(uid(), (-22.0, y + float(rng.uniform(-1, 1))), 0.22,
-                            float(rng.uniform(1.8, 2.4)), float(rng.uniform(2.0, 2.8)), 2.8))  # fmt: skip
+        xy = (-22.0, y + float(rng.uniform(-1, 1)))
+        trunk_h, crown_r = float(rng.uniform(1.8, 2.4)), float(rng.uniform(2.0, 2.8))
+        objects.append(Tree(uid(), xy, 0.22, trunk_h, crown_r, 2.8))
     for x in (-55.0, -35.0, 35.0, 55.0):
         objects.append(Tree(uid(), (x, 46.5 + float(rng.uniform(-0.3, 0.3))), 0.2, 2.0, 1.6, 2.2))
     objects += lamps_along(uid, route, 20.0, 5.5, [(route, 5.0)] + [(r, 5.0) for r in roads])

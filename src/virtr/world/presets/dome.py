@@ -15,7 +15,14 @@ from virtr.world.model import GeoOrigin
 from virtr.world.presets._common import UidCounter, scatter_trees
 from virtr.world.routes import add_slalom, rounded_polygon
 from virtr.world.scene import (
-    Block, Dome, Fence, Pole, Region, SceneDescription, SnowSpec, TerrainSpec,
+    Block,
+    Dome,
+    Fence,
+    Pole,
+    Region,
+    SceneDescription,
+    SnowSpec,
+    TerrainSpec,
 )  # fmt: skip
 from virtr.world.terrain import distance_to_polyline
 
