@@ -61,3 +61,54 @@ def test_bad_number_is_rejected_by_the_parser(tmp_path, capsys):
         main(["sim", "drive", "--site", ".", "--out", "b", "--speed", "-1"])
     assert e.value.code == 2
     assert "must be a finite number > 0" in capsys.readouterr().err
+
+
+def test_world_then_drive_end_to_end(tmp_path, capsys):
+    import json
+
+    from virtr.io.rosbag import read_bag_topics
+    from virtr.world.store import load_world
+
+    site = tmp_path / "site"
+    low = ["--ground-spacing", "2.0", "--heightfield-resolution", "0.5"]
+    assert main(["world", "--preset", "grassy", "--out", str(site), "--seed", "3", *low,
+                 "--preview", "--markers-offset", "1.0"]) == 0  # fmt: skip
+    summary = json.loads((site / "truth" / "summary.json").read_text())
+    assert summary["figures"]["preset"] == "grassy"
+    assert summary["figures"]["markers"] >= 10
+    assert summary["config"]["ground_spacing_m"] == 2.0
+    assert (site / "preview.png").stat().st_size > 10_000
+    assert json.loads((site / "site.json").read_text())["geo_origin"]["datum"] == "WGS84"
+    assert main(["world", "--site", str(site), "--repeat-day", "day2", "--pedestrians", "3"]) == 0
+    day2 = load_world(site, variant="day2")
+    assert len(day2.pedestrians) == 3
+    assert len(load_world(site).pedestrians) == 0
+    bag = tmp_path / "bag"
+    code = main(["sim", "drive", "--site", str(site), "--out", str(bag), "--max-distance", "2",
+                 "--lidar", "os1-64-512", "--storage", "sqlite3"])  # fmt: skip
+    assert code == 0
+    figures = json.loads((bag / "summary.json").read_text())["figures"]
+    assert 1.5 <= figures["distance_m"] <= 3.0
+    assert read_bag_topics(bag)["/ouster/points"][1] == figures["num_scans"] > 5
+    assert "drove" in capsys.readouterr().out
+
+
+def test_corrupt_world_mesh_is_a_clear_error(tmp_path, capsys):
+    site = tmp_path / "site"
+    low = ["--ground-spacing", "4.0", "--heightfield-resolution", "1.0"]
+    assert main(["world", "--preset", "grassy", "--out", str(site), *low]) == 0
+    ply = site / "truth" / "world.ply"
+    ply.write_bytes(ply.read_bytes()[: ply.stat().st_size // 2])
+    code = main(["sim", "drive", "--site", str(site), "--out", str(tmp_path / "b")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "world.ply" in err and "virtr world" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "b").exists()
+
+
+def test_unknown_preset_names_the_valid_ones(tmp_path, capsys):
+    assert main(["world", "--preset", "moon", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert "moon" in err and "parking" in err and "grassy" in err
+    assert not (tmp_path / "s").exists()
