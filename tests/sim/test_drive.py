@@ -118,3 +118,15 @@ def test_pure_pursuit_follows_a_loop_without_stopping_at_the_start():
         x, y, yaw = x + 0.05 * v * np.cos(yaw), y + 0.05 * v * np.sin(yaw), yaw + 0.05 * w
     assert f.done
     assert f.progress_m > 0.95 * f.length_m
+
+
+def test_every_nth_sweep(tmp_path):
+    world = small_world()
+    cfg = DriveConfig(max_distance_m=2.0, lidar_preset="os1-64-512", lidar_every=3)
+    result = drive_route(world, world.default_route_xy_m, tmp_path / "b", cfg)
+    duration = result.figures(world.default_route_xy_m)["duration_s"]
+    assert abs(result.num_scans - duration / 0.3) <= 1
+    stamps = [s for s, _ in read_scans(tmp_path / "b", "/ouster/points")]
+    assert np.diff(stamps).min() == pytest.approx(3e8, abs=1)
+    with pytest.raises(InputError, match="lidar_every"):
+        drive_route(world, world.default_route_xy_m, tmp_path / "c", DriveConfig(lidar_every=0))

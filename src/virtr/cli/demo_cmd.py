@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Build the PRESET world into OUT/site, write OUT/site/preview.png, then drive the "
             "first DISTANCE metres of its default route with the OS1-128 model and record "
-            "OUT/drive (ROS 2 bag, MCAP). Writes OUT/summary.json."
+            "OUT/drive (ROS 2 bag, MCAP; every Nth sweep). Writes OUT/summary.json."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -32,9 +32,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--distance",
         type=non_negative_float,
-        default=30.0,
-        help="metres of the default route to drive (0: the whole route; ~2.4 MB of bag per "
-        "LiDAR sweep at 10 Hz)",
+        default=20.0,
+        help="metres of the default route to drive (0: the whole route)",
+    )
+    p.add_argument(
+        "--lidar-every",
+        type=int,
+        default=5,
+        help="record every Nth 10 Hz LiDAR sweep (1: all; each OS1-128 sweep is ~2.3 MB)",
     )
     p.set_defaults(func=run_demo)
 
@@ -62,7 +67,9 @@ def run_demo(args: argparse.Namespace) -> int:
     bag = out / "drive"
     if bag.exists():
         shutil.rmtree(bag)
-    cfg = DriveConfig(max_distance_m=args.distance or None, seed=args.seed)
+    cfg = DriveConfig(
+        max_distance_m=args.distance or None, lidar_every=args.lidar_every, seed=args.seed
+    )
     result = drive_route(world, world.default_route_xy_m, bag, cfg)
     drive = result.figures(world.default_route_xy_m)
     write_summary(bag, "sim drive", drive, cfg)

@@ -36,6 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap", help="bag storage")
     d.add_argument("--lidar", default="os1-128", help="LiDAR preset (os1-128, os1-64, ...)")
     d.add_argument("--no-lidar", action="store_true", help="record odometry and TF only")
+    d.add_argument(
+        "--lidar-every",
+        type=int,
+        default=1,
+        help="record every Nth LiDAR sweep (1: all, 10 Hz; ~2.3 MB per OS1-128 sweep)",
+    )
     d.add_argument("--speed", type=positive_float, default=1.0, help="cruise speed, m/s")
     d.add_argument(
         "--max-distance",
@@ -84,6 +90,7 @@ def run_drive(args: argparse.Namespace) -> int:
         max_distance_m=args.max_distance,
         max_duration_s=args.max_duration,
         record_lidar=not args.no_lidar,
+        lidar_every=args.lidar_every,
         seed=args.seed,
         follower=FollowerConfig(cruise_speed_mps=args.speed),
     )

@@ -40,6 +40,8 @@ class DriveConfig:
     """Stop after this much simulated time (None: route length / 0.3 m/s + 60 s), s."""
     record_lidar: bool = True
     """Cast and record LiDAR sweeps (off: odometry and TF only)."""
+    lidar_every: int = 1
+    """Record every Nth sweep (1: all, at the sensor's rate; an OS1-128 sweep is ~2.3 MB)."""
     seed: int = 0
     """Seed of sensor noise and physics."""
     follower: FollowerConfig = field(default_factory=FollowerConfig)
@@ -127,6 +129,8 @@ def drive_route(
     check_route_in_world(world, route_xy_m)
     if cfg.control_rate_hz <= 0:
         raise InputError("control_rate_hz must be > 0")
+    if cfg.lidar_every < 1:
+        raise InputError(f"lidar_every must be >= 1, got {cfg.lidar_every}")
     rng = np.random.default_rng(cfg.seed)
     follower = PurePursuit(route_xy_m, cfg.follower)
     sim = WarthogSim(world.heightfield, seed=cfg.seed)
@@ -134,7 +138,7 @@ def drive_route(
     sim.reset(float(follower.route_xy_m[0, 0]), float(follower.route_xy_m[0, 1]), heading0)
     T_base_lidar = sim.params.T_base_lidar
     lidar = LidarModel(world, lidar_preset(cfg.lidar_preset)) if cfg.record_lidar else None
-    sweep_s = lidar.config.period_s if lidar is not None else np.inf
+    sweep_s = lidar.config.period_s * cfg.lidar_every if lidar is not None else np.inf
     dt = 1.0 / cfg.control_rate_hz
     max_t = cfg.max_duration_s or (follower.length_m / 0.3 + 60.0)
     max_d = cfg.max_distance_m if cfg.max_distance_m is not None else np.inf
@@ -171,7 +175,7 @@ def drive_route(
             )
             bag.write_tf(stamp_ns, [("map", "base_link", T)])
             # A sweep that started at next_sweep is complete once the poses cover it.
-            while lidar is not None and t >= next_sweep + sweep_s:
+            while lidar is not None and t >= next_sweep + lidar.config.period_s:
                 sweep_ns = int(round((next_sweep - t0) * 1e9))
                 scan = lidar.scan(trajectory, next_sweep, sweep_ns, rng)
                 bag.write_scan(SCAN_TOPIC, LIDAR_FRAME, scan)
