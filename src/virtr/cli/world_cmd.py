@@ -47,8 +47,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--markers-size", type=positive_float, default=0.3,
                    help="edge length of a square mark, metres")  # fmt: skip
     r = p.add_argument_group("repeat-day changes (with --repeat-day NAME; SITE must hold a world)")
-    r.add_argument("--repeat-day", metavar="NAME", default=None,
-                   help="write a changed copy of SITE's world as SITE/truth/repeat_day/NAME")  # fmt: skip
+    r.add_argument(
+        "--repeat-day",
+        metavar="NAME",
+        default=None,
+        help="write a changed copy of SITE's world to SITE/truth/repeat_day/NAME",
+    )
     r.add_argument("--cars-moved", type=non_negative_float, default=0.0,
                    help="share of parked cars moved, 0..1")  # fmt: skip
     r.add_argument("--car-displacement", type=non_negative_float, default=1.0,
