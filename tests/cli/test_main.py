@@ -112,3 +112,23 @@ def test_unknown_preset_names_the_valid_ones(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "moon" in err and "parking" in err and "grassy" in err
     assert not (tmp_path / "s").exists()
+
+
+def test_survey_writes_photos_and_summary(tmp_path):
+    import json
+
+    from virtr.io.exif import read_gps
+
+    site = tmp_path / "site"
+    low = ["--ground-spacing", "2.0", "--heightfield-resolution", "0.5"]
+    assert main(["world", "--preset", "grassy", "--out", str(site), *low]) == 0
+    small = ["--width", "160", "--height", "90"]
+    assert main(["survey", "--site", str(site), "--density", "0.02", *small]) == 0
+    figures = json.loads((site / "images" / "summary.json").read_text())["figures"]
+    photos = sorted((site / "images").glob("*.jpg"))
+    assert len(photos) == figures["num_photos"] > 50
+    lat, lon, _alt = read_gps(photos[0])
+    origin = json.loads((site / "site.json").read_text())["geo_origin"]
+    assert abs(lat - origin["lat_deg"]) < 1e-3 and abs(lon - origin["lon_deg"]) < 1e-3
+    assert main(["survey", "--site", str(site), "--density", "0.01", *small]) == 0
+    assert len(list((site / "images").glob("*.jpg"))) < len(photos)

@@ -1,0 +1,66 @@
+"""``virtr survey``: fly the UAV survey over the twin and render its photographs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from virtr.cli.common import positive_float, write_summary
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``survey`` to the top-level parser."""
+    p = sub.add_parser(
+        "survey",
+        help="render the UAV survey photos (JPEG + EXIF GPS) of SITE's world into SITE/images",
+        description=(
+            "Plan the paper's flight over SITE's ground-truth world (nadir grid at ~20 m, "
+            "forward-looking passes at 5 and 10 m along the default route, a 45 deg oblique "
+            "orbit at ~15 m; a photo every 0.5 m at 2.5 Hz, 84 deg FOV), render each photo from "
+            "the mesh and write SITE/images/*.jpg with EXIF GPS and SITE/truth/survey_cameras.json"
+            " (true poses). Writes SITE/images/summary.json."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--site", type=Path, required=True, help="site folder made by `virtr world`")
+    p.add_argument(
+        "--density",
+        type=positive_float,
+        default=1.0,
+        help="photo density along the flight lines (1: every 0.5 m; 0.05: every 10 m, ~290 "
+        "photos on parking, a CPU budget)",
+    )
+    p.add_argument("--width", type=int, default=960, help="image width, pixels")
+    p.add_argument("--height", type=int, default=540, help="image height, pixels")
+    p.add_argument("--hfov", type=positive_float, default=84.0, help="horizontal FOV, degrees")
+    p.add_argument("--no-nadir", action="store_true", help="skip the nadir grid at ~20 m")
+    p.add_argument("--no-forward", action="store_true", help="skip the forward-looking passes")
+    p.add_argument("--no-oblique", action="store_true", help="skip the 45 deg oblique orbit")
+    p.set_defaults(func=run_survey_cmd)
+
+
+def run_survey_cmd(args: argparse.Namespace) -> int:
+    """Parse -> SurveyConfig -> run_survey -> SITE/images/summary.json."""
+    from virtr.survey import SurveyConfig, run_survey
+
+    cfg = SurveyConfig(
+        density=args.density,
+        width_px=args.width,
+        height_px=args.height,
+        hfov_deg=args.hfov,
+        nadir=not args.no_nadir,
+        forward=not args.no_forward,
+        oblique=not args.no_oblique,
+    )
+
+    def progress(done: int, total: int) -> None:
+        if sys.stderr.isatty() and (done % 10 == 0 or done == total):
+            print(f"\rrendering photo {done}/{total}", end="", file=sys.stderr, flush=True)
+
+    result = run_survey(args.site, cfg, progress=progress)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    write_summary(result.images_dir, "survey", result.figures, cfg)
+    print(f"{result.num_photos} photos -> {result.images_dir}, true poses {result.cameras_path}")
+    return 0
