@@ -96,3 +96,68 @@ def read_mesh_ply(
     if "label" in (face.dtype.names or ()):
         labels = np.asarray(face["label"], dtype=np.uint8)
     return v, f, colors, labels
+
+
+def write_cloud_ply(
+    path: str | os.PathLike[str],
+    points_m: np.ndarray,
+    normals: np.ndarray | None = None,
+    colors: np.ndarray | None = None,
+) -> Path:
+    """Write a point cloud as binary PLY (x y z [nx ny nz] [red green blue]), atomically.
+
+    Args:
+        points_m: (N, 3) positions, metres (stored float32: keep coordinates local).
+        normals: (N, 3) unit normals or None.
+        colors: (N, 3) uint8 RGB or None.
+    """
+    from plyfile import PlyData, PlyElement
+
+    p = np.asarray(points_m, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise DataError(f"points must be (N, 3), got {p.shape}")
+    dtype = [("x", "f4"), ("y", "f4"), ("z", "f4")]
+    if normals is not None:
+        dtype += [("nx", "f4"), ("ny", "f4"), ("nz", "f4")]
+    if colors is not None:
+        dtype += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    vert = np.empty(len(p), dtype=dtype)
+    vert["x"], vert["y"], vert["z"] = p.T
+    if normals is not None:
+        vert["nx"], vert["ny"], vert["nz"] = np.asarray(normals, dtype=np.float32).T
+    if colors is not None:
+        vert["red"], vert["green"], vert["blue"] = np.asarray(colors, dtype=np.uint8).T
+    with atomic_path(path) as tmp:
+        PlyData([PlyElement.describe(vert, "vertex")], text=False).write(str(tmp))
+    return Path(path)
+
+
+def read_cloud_ply(
+    path: str | os.PathLike[str],
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Read a PLY point cloud: points (N, 3) float64, normals (N, 3) or None, colours or None.
+
+    Raises:
+        DataError: missing, corrupt, or without x/y/z vertex properties.
+    """
+    from plyfile import PlyData
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"point cloud {path} does not exist; check the path")
+    try:
+        vert = PlyData.read(str(path))["vertex"].data
+        names = set(vert.dtype.names or ())
+        pts = np.stack([vert["x"], vert["y"], vert["z"]], axis=1).astype(np.float64)
+    except Exception as exc:  # plyfile raises many kinds on corrupt input
+        raise DataError(
+            f"cannot read point cloud {path}: {type(exc).__name__}: {exc}; the file is corrupt "
+            "or not a PLY point cloud"
+        ) from None
+    normals = None
+    if {"nx", "ny", "nz"} <= names:
+        normals = np.stack([vert["nx"], vert["ny"], vert["nz"]], axis=1).astype(np.float32)
+    colors = None
+    if {"red", "green", "blue"} <= names:
+        colors = np.stack([vert["red"], vert["green"], vert["blue"]], axis=1).astype(np.uint8)
+    return pts, normals, colors
