@@ -14,7 +14,6 @@ complete reconstruction or the new one)::
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from virtr.core.errors import DataError, InputError
-from virtr.io.atomic import atomic_dir, write_json, write_npz
+from virtr.io.atomic import atomic_dir, sha256_file, write_json, write_npz
 from virtr.io.ply import read_cloud_ply, read_mesh_ply, write_cloud_ply, write_mesh_ply
 from virtr.world.model import Heightfield
 
@@ -147,14 +146,6 @@ def rasterize(
     return hf, coverage, ortho.reshape(H, W, 4)
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def write_recon(
     site_dir: str | os.PathLike[str],
     recon: Reconstruction,
@@ -203,7 +194,7 @@ def write_recon(
                 "dsm_resolution_m": hf.resolution_m,
                 "provenance": recon.provenance,
                 "figures": figures or {},
-                "sha256": {"cloud.ply": _sha256(tmp / "cloud.ply")},
+                "sha256": {"cloud.ply": sha256_file(tmp / "cloud.ply")},
             },
         )
     return out
@@ -237,7 +228,7 @@ def load_recon(site_dir: str | os.PathLike[str], verify: bool = True) -> LoadedR
     if meta.get("format") != RECON_FORMAT:
         raise DataError(f"{jpath} is not a virtr reconstruction ({RECON_FORMAT}); {hint}")
     cloud = rdir / "cloud.ply"
-    if verify and _sha256(cloud) != meta.get("sha256", {}).get("cloud.ply"):
+    if verify and sha256_file(cloud) != meta.get("sha256", {}).get("cloud.ply"):
         raise DataError(f"{cloud} does not match {jpath} (modified or corrupt); {hint}")
     pts, normals, colors = read_cloud_ply(cloud)
     mesh = None

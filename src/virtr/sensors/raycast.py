@@ -42,8 +42,8 @@ def validate_mesh(mesh: WorldMesh) -> None:
     """
     if mesh.num_triangles == 0 or len(mesh.vertices_m) == 0:
         raise InputError(
-            "the world mesh is empty (0 triangles); build a world with geometry, e.g. "
-            "virtr.world presets, before creating a LidarModel"
+            "the world mesh is empty (0 triangles); build the site's world first, e.g. "
+            "`virtr world --preset parking --out SITE`"
         )
     if not np.all(np.isfinite(mesh.vertices_m)):
         raise InputError("the world mesh has NaN or inf vertices; clean the mesh first")

@@ -35,31 +35,12 @@ import numpy as np
 from virtr.core.errors import InputError
 from virtr.core.se3 import validate_pose
 from virtr.sensors.camera import PinholeCamera
+from virtr.sensors.raycast import validate_mesh
 from virtr.survey.config import RenderConfig
 from virtr.world.model import WorldMesh
 
 INVALID_PRIMITIVE = 0xFFFFFFFF
 """Open3D's primitive id of a ray that hits nothing."""
-
-
-def validate_render_mesh(mesh: WorldMesh) -> None:
-    """Check that a mesh can be rendered.
-
-    Raises:
-        InputError: no triangles, non-finite vertices, indices out of range.
-    """
-    if mesh.num_triangles == 0 or len(mesh.vertices_m) == 0:
-        raise InputError(
-            "the world mesh is empty (0 triangles), nothing to photograph; build the site's "
-            "world first (`virtr world --site SITE`)"
-        )
-    if not np.all(np.isfinite(mesh.vertices_m)):
-        raise InputError("the world mesh has NaN or inf vertices; clean the mesh first")
-    tri = np.asarray(mesh.triangles)
-    if tri.min() < 0 or tri.max() >= len(mesh.vertices_m):
-        raise InputError(
-            f"the world mesh has triangle indices outside [0, {len(mesh.vertices_m) - 1}]"
-        )
 
 
 class SurveyRenderer:
@@ -79,7 +60,7 @@ class SurveyRenderer:
     ) -> None:
         import open3d as o3d
 
-        validate_render_mesh(mesh)
+        validate_mesh(mesh)
         self.config = config or RenderConfig()
         v = np.asarray(mesh.vertices_m, dtype=np.float64)
         self.offset_m: np.ndarray = (v.min(axis=0) + v.max(axis=0)) / 2.0

@@ -16,7 +16,6 @@ was interrupted between files is detected on load instead of yielding a mixed wo
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 import re
@@ -26,7 +25,7 @@ import numpy as np
 
 from virtr.core.errors import DataError, VirtrError
 from virtr.core.labels import SemanticLabel
-from virtr.io.atomic import write_json, write_npz
+from virtr.io.atomic import sha256_file, write_json, write_npz
 from virtr.io.ply import read_mesh_ply, write_mesh_ply
 from virtr.world.model import GeoOrigin, Heightfield, World, WorldMesh
 from virtr.world.scene_json import (
@@ -38,14 +37,6 @@ from virtr.world.scene_json import (
 
 WORLD_FORMAT = "virtr.world/1"
 _HINT = "regenerate it, e.g. `virtr world --preset parking --out SITE`"
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def world_dir(site_dir: str | os.PathLike[str], variant: str | None = None) -> Path:
@@ -102,8 +93,8 @@ def save_world(world: World, site_dir: str | os.PathLike[str], variant: str | No
             "label_names": {str(k): v for k, v in SemanticLabel.names().items()},
             "files": {"mesh": "world.ply", "heightfield": "heightfield.npz"},
             "sha256": {
-                "world.ply": _sha256(truth / "world.ply"),
-                "heightfield.npz": _sha256(truth / "heightfield.npz"),
+                "world.ply": sha256_file(truth / "world.ply"),
+                "heightfield.npz": sha256_file(truth / "heightfield.npz"),
             },
         },
     )
@@ -140,7 +131,7 @@ def _need(path: Path) -> Path:
 def _check_hashes(truth: Path, meta: dict) -> None:
     for name, expected in (meta.get("sha256") or {}).items():
         path = _need(truth / name)
-        if _sha256(path) != expected:
+        if sha256_file(path) != expected:
             raise DataError(
                 f"{path} does not match {truth / 'world.json'} (an interrupted or mixed write?); "
                 f"{_HINT}"
