@@ -5,7 +5,7 @@ import pytest
 from PIL import Image
 
 from virtr.core.errors import DataError, InputError
-from virtr.reconstruct.products import Reconstruction, ReconMesh, load_recon, rasterize, write_recon
+from virtr.reconstruct.products import ReconMesh, Reconstruction, load_recon, rasterize, write_recon
 
 
 def _plane_with_box(rng):
