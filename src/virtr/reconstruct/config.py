@@ -1,0 +1,104 @@
+"""Configuration of the structure-from-motion stage (one frozen dataclass, field by field)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from virtr.core.errors import ConfigError
+
+MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
+
+
+@dataclass(frozen=True)
+class SfmConfig:
+    """How :func:`virtr.reconstruct.run_sfm` turns SITE/images into a georegistered SITE/sfm.
+
+    Example:
+        >>> cfg = SfmConfig(max_image_size_px=1000)
+        >>> cfg.matcher
+        'auto'
+    """
+
+    max_image_size_px: int = 1600
+    """Longest image side, pixels, that SIFT sees (COLMAP downsamples internally; keypoints
+    and the model stay in full-resolution pixels). -1 uses full resolution. The main CPU knob."""
+
+    max_num_features: int = 8192
+    """Most SIFT features kept per image."""
+
+    matcher: str = "auto"
+    """Pair selection: "exhaustive" (all pairs), "sequential" (neighbours in file-name order),
+    "spatial" (nearest neighbours by EXIF GPS), or "auto": exhaustive up to
+    ``exhaustive_max_images`` images, else spatial when most images have GPS, else sequential."""
+
+    exhaustive_max_images: int = 60
+    """Image count up to which "auto" matches all pairs."""
+
+    sequential_overlap: int = 10
+    """Neighbours matched per image by the sequential matcher."""
+
+    spatial_max_neighbors: int = 30
+    """Nearest GPS neighbours matched per image by the spatial matcher."""
+
+    spatial_max_distance_m: float = 250.0
+    """Largest GPS distance, metres, between two images the spatial matcher pairs."""
+
+    guided_matching: bool = False
+    """Re-match each verified pair guided by its epipolar geometry (slow on the CPU: 10x the
+    matching time on the Seneca photos, without bridging more images)."""
+
+    use_exif_focal_prior: bool = True
+    """Seed each camera's focal length from EXIF (rescaled to the photo's actual size, for
+    resized photos) instead of COLMAP's guess; falls back to COLMAP when EXIF lacks it."""
+
+    camera_model: str = "SIMPLE_RADIAL"
+    """COLMAP camera model; one camera per distinct (size, EXIF) group of photos."""
+
+    min_model_images: int = 3
+    """Smallest connected component the mapper keeps (components are reported)."""
+
+    abs_pose_min_num_inliers: int = 15
+    """2D-3D inliers needed to register a new image (COLMAP's default is 30)."""
+
+    keep_two_view_tracks: bool = True
+    """Triangulate points seen in only two images (helps sparse aerial overlap)."""
+
+    merge_components_by_gps: bool = True
+    """When the mapper returns disconnected components, georegister each one with enough GPS
+    and merge it into the largest (placed to GPS accuracy, not jointly bundle-adjusted).
+    False keeps only the largest component."""
+
+    gps_inlier_threshold_m: float = 10.0
+    """Largest GPS residual, metres, of an image used by the robust Sim(3) fit; images above
+    it are reported as GPS outliers (consumer GPS is good to a few metres)."""
+
+    min_gps_images: int = 3
+    """Registered images with GPS needed to georegister; below it scale stays unknown."""
+
+    reference_cloud: str | None = None
+    """Optional PLY of the site in map-frame metres; when the photos lack GPS the model is
+    aligned to it by Sim(3) (FPFH + RANSAC, then ICP with scale). None: no fallback."""
+
+    on_corrupt: str = "skip"
+    """What to do with unreadable or truncated photos: "skip" (listed in the result) or
+    "error" (raise DataError naming them)."""
+
+    num_threads: int = 2
+    """CPU threads for extraction, matching and mapping."""
+
+    seed: int = 0
+    """Seed of COLMAP's RANSAC / mapper and of the Sim(3) RANSAC."""
+
+    def __post_init__(self) -> None:
+        if self.matcher not in MATCHERS:
+            raise ConfigError(f"matcher must be one of {MATCHERS}, got {self.matcher!r}")
+        if self.on_corrupt not in ("skip", "error"):
+            raise ConfigError(f"on_corrupt must be 'skip' or 'error', got {self.on_corrupt!r}")
+        if self.max_image_size_px != -1 and self.max_image_size_px < 64:
+            raise ConfigError("max_image_size_px must be -1 (full size) or >= 64 pixels")
+        if self.max_num_features < 64:
+            raise ConfigError("max_num_features must be >= 64")
+        if self.min_model_images < 2 or self.min_gps_images < 3:
+            raise ConfigError("min_model_images must be >= 2 and min_gps_images >= 3")
+        if not self.gps_inlier_threshold_m > 0 or self.num_threads < 1:
+            raise ConfigError("gps_inlier_threshold_m must be > 0 m and num_threads >= 1")

@@ -1,0 +1,102 @@
+"""The figures of an SfM run (a frozen Result) and their JSON form."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SfmResult:
+    """What :func:`virtr.reconstruct.run_sfm` produced, with its quality figures.
+
+    Attributes:
+        sfm_dir: SITE/sfm, holding the COLMAP model (cameras/images/points3D .bin, plus
+            rigs/frames .bin of COLMAP 4), ``T_site_sfm.json`` and ``report.json``.
+        images_total: photos found in SITE/images (corrupt ones included).
+        images_registered: images in the chosen (largest) model.
+        unregistered_images: photos not in the chosen model (corrupt ones included), sorted.
+        corrupt_images: photos that could not be decoded (skipped), sorted.
+        components: image names of every model the mapper built, largest first; the first is
+            the chosen one.
+        mean_reprojection_error_px: mean reprojection error of the chosen model, full-size
+            pixels.
+        num_points3D: 3D points of the chosen model.
+        georegistered: True when the model was aligned to the site frame (GPS or reference
+            cloud) and so is metric and z-up.
+        scale_known: True when lengths in the model are metres.
+        alignment: "gps", "reference_cloud" or "none".
+        T_site_sfm: (4, 4) similarity applied to the COLMAP model, ``p_site = s R p_sfm + t``
+            (identity when alignment is "none").
+        scale: the similarity's scale, metres per COLMAP unit (NaN when unknown).
+        gps_residuals_m: distance, metres, between each registered image's estimated and GPS
+            camera centre in the site frame, by image name.
+        gps_outliers: images whose GPS residual exceeds the inlier threshold (not used).
+        gps_rms_m / gps_median_m / gps_max_m: over GPS inliers, metres (NaN without GPS).
+        elapsed_s: wall time of the run, seconds.
+        warnings: plain-language notes (scale unknown, images left out, outliers, ...).
+    """
+
+    sfm_dir: Path
+    images_total: int
+    images_registered: int
+    unregistered_images: tuple[str, ...]
+    corrupt_images: tuple[str, ...]
+    components: tuple[tuple[str, ...], ...]
+    mean_reprojection_error_px: float
+    num_points3D: int
+    georegistered: bool
+    scale_known: bool
+    alignment: str
+    T_site_sfm: np.ndarray
+    scale: float
+    gps_residuals_m: dict[str, float]
+    gps_outliers: tuple[str, ...]
+    gps_rms_m: float
+    gps_median_m: float
+    gps_max_m: float
+    elapsed_s: float
+    warnings: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict (NaN becomes None)."""
+
+        def conv(v):
+            if isinstance(v, float) and not np.isfinite(v):
+                return None
+            if isinstance(v, np.ndarray):
+                return v.tolist()
+            if isinstance(v, Path):
+                return str(v)
+            if isinstance(v, tuple):
+                return [conv(x) for x in v]
+            if isinstance(v, dict):
+                return {k: conv(x) for k, x in v.items()}
+            return v
+
+        return {f.name: conv(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    def summary(self) -> str:
+        """A few human-readable lines of the main figures."""
+        lines = [
+            f"registered {self.images_registered}/{self.images_total} images, "
+            f"{self.num_points3D} points, reprojection {self.mean_reprojection_error_px:.3f} px",
+        ]
+        if self.alignment == "gps":
+            lines.append(
+                f"GPS residual RMS {self.gps_rms_m:.2f} m, median {self.gps_median_m:.2f} m, "
+                f"max {self.gps_max_m:.2f} m; scale {self.scale:.4g} m/unit"
+            )
+        lines += [f"warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+def gps_stats(residuals_m: np.ndarray) -> tuple[float, float, float]:
+    """(RMS, median, max) metres of (N,) residuals; NaNs when N == 0."""
+    r = np.asarray(residuals_m, dtype=np.float64)
+    if r.size == 0:
+        return (float("nan"),) * 3
+    return float(np.sqrt(np.mean(r**2))), float(np.median(r)), float(r.max())
