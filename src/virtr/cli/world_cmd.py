@@ -34,18 +34,38 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="also write a top-down PNG with the default route (default path SITE/preview.png)",
     )
     g = p.add_argument_group("resolution")
-    g.add_argument("--ground-spacing", type=positive_float, default=0.35,
-                   help="vertex spacing of the textured ground mesh, metres")  # fmt: skip
-    g.add_argument("--heightfield-resolution", type=positive_float, default=0.2,
-                   help="cell size of the drivable heightfield, metres")  # fmt: skip
+    g.add_argument(
+        "--ground-spacing",
+        type=positive_float,
+        default=0.35,
+        help="vertex spacing of the textured ground mesh, metres",
+    )
+    g.add_argument(
+        "--heightfield-resolution",
+        type=positive_float,
+        default=0.2,
+        help="cell size of the drivable heightfield, metres",
+    )
     m = p.add_argument_group("ground markings (the paper's evaluation marks)")
-    m.add_argument("--markers-offset", type=float, default=None,
-                   help="place marks beside the default route at this signed lateral offset, "
-                        "metres (+ left of travel); off unless given")  # fmt: skip
-    m.add_argument("--markers-spacing", type=positive_float, default=20.0,
-                   help="arc-length spacing of the marks, metres")  # fmt: skip
-    m.add_argument("--markers-size", type=positive_float, default=0.3,
-                   help="edge length of a square mark, metres")  # fmt: skip
+    m.add_argument(
+        "--markers-offset",
+        type=float,
+        default=None,
+        help="place marks beside the default route at this signed lateral offset, "
+        "metres (+ left of travel); off unless given",
+    )
+    m.add_argument(
+        "--markers-spacing",
+        type=positive_float,
+        default=20.0,
+        help="arc-length spacing of the marks, metres",
+    )
+    m.add_argument(
+        "--markers-size",
+        type=positive_float,
+        default=0.3,
+        help="edge length of a square mark, metres",
+    )
     r = p.add_argument_group("repeat-day changes (with --repeat-day NAME; SITE must hold a world)")
     r.add_argument(
         "--repeat-day",
@@ -53,20 +73,38 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="write a changed copy of SITE's world to SITE/truth/repeat_day/NAME",
     )
-    r.add_argument("--cars-moved", type=non_negative_float, default=0.0,
-                   help="share of parked cars moved, 0..1")  # fmt: skip
-    r.add_argument("--car-displacement", type=non_negative_float, default=1.0,
-                   help="largest displacement of a moved car, metres")  # fmt: skip
+    r.add_argument(
+        "--cars-moved",
+        type=non_negative_float,
+        default=0.0,
+        help="share of parked cars moved, 0..1",
+    )
+    r.add_argument(
+        "--car-displacement",
+        type=non_negative_float,
+        default=1.0,
+        help="largest displacement of a moved car, metres",
+    )
     r.add_argument("--cars-added", type=int, default=0, help="cars added, count")
     r.add_argument("--cars-removed", type=int, default=0, help="cars removed, count")
-    r.add_argument("--pedestrians", type=int, default=0,
-                   help="people walking beside the route, count")  # fmt: skip
-    r.add_argument("--snow", type=non_negative_float, default=0.0,
-                   help="share of the ground covered by snow, 0..1")  # fmt: skip
-    r.add_argument("--snow-depth", type=non_negative_float, default=0.05,
-                   help="depth of the snow, metres")  # fmt: skip
-    r.add_argument("--vegetation-growth", type=positive_float, default=1.0,
-                   help="growth factor of tree crowns (1 = unchanged)")  # fmt: skip
+    r.add_argument(
+        "--pedestrians", type=int, default=0, help="people walking beside the route, count"
+    )
+    r.add_argument(
+        "--snow",
+        type=non_negative_float,
+        default=0.0,
+        help="share of the ground covered by snow, 0..1",
+    )
+    r.add_argument(
+        "--snow-depth", type=non_negative_float, default=0.05, help="depth of the snow, metres"
+    )
+    r.add_argument(
+        "--vegetation-growth",
+        type=positive_float,
+        default=1.0,
+        help="growth factor of tree crowns (1 = unchanged)",
+    )
     p.set_defaults(func=run_world)
 
 

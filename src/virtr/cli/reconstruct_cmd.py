@@ -1,0 +1,143 @@
+"""``virtr reconstruct``: photographs -> SfM -> dense products in SITE/recon (or import them)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from virtr.cli.common import non_negative_float, positive_float, write_summary
+
+BACKENDS = ("sfm", "import")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``reconstruct`` to the top-level parser."""
+    p = sub.add_parser(
+        "reconstruct",
+        help="structure from motion with georegistration, then a dense backend, into SITE/recon",
+        description=(
+            "sfm: COLMAP (pycolmap, CPU) on SITE/images with EXIF GPS -> a metric, z-up model "
+            "in the site frame in SITE/sfm. import: bring a cloud and/or mesh made by another "
+            "tool (nerfstudio export, OpenDroneMap, any file with a CRS) into SITE/recon. Every "
+            "run writes summary.json in the folder it produced."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--site", type=Path, required=True, help="site folder")
+    p.add_argument("--backend", choices=BACKENDS, required=True, help="what to run")
+    s = p.add_argument_group("structure from motion")
+    s.add_argument(
+        "--max-image-size",
+        type=int,
+        default=1600,
+        help="longest image side used for features, pixels",
+    )
+    s.add_argument("--max-features", type=int, default=8192, help="SIFT features per image")
+    s.add_argument(
+        "--matcher",
+        choices=["auto", "exhaustive", "sequential", "spatial"],
+        default="auto",
+        help="auto: exhaustive up to 60 photos, then spatial from GPS",
+    )
+    s.add_argument(
+        "--reference-cloud",
+        type=Path,
+        default=None,
+        help="without GPS: recover scale and pose by ICP against this cloud (PLY, "
+        "site frame, metres)",
+    )
+    i = p.add_argument_group("import (--backend import)")
+    i.add_argument("--cloud", type=Path, default=None, help="cloud file: PLY, PCD, LAS or LAZ")
+    i.add_argument("--mesh", type=Path, default=None, help="mesh file: OBJ (+MTL), GLB or PLY")
+    i.add_argument(
+        "--frame",
+        default="auto",
+        choices=["auto", "site", "crs", "nerfstudio", "odm", "colmap"],
+        help="frame of the files' coordinates (auto: from the options and headers)",
+    )
+    i.add_argument("--crs", default=None, help="CRS of the files, e.g. EPSG:32617 (UTM 17N)")
+    i.add_argument(
+        "--offset",
+        type=float,
+        nargs=3,
+        metavar=("E", "N", "U"),
+        default=None,
+        help="offset added to file coordinates before the CRS, metres",
+    )
+    i.add_argument(
+        "--nerfstudio",
+        type=Path,
+        default=None,
+        help="nerfstudio output folder or its dataparser_transforms.json",
+    )
+    i.add_argument(
+        "--ns-world-frame",
+        action="store_true",
+        default=None,
+        help="the nerfstudio cloud was exported with --save-world-frame",
+    )
+    i.add_argument(
+        "--colmap-to-site",
+        type=Path,
+        default=None,
+        help="4x4 similarity JSON from the COLMAP frame to the site frame (default: "
+        "identity when SITE/sfm was made by virtr)",
+    )
+    i.add_argument("--odm", type=Path, default=None, help="OpenDroneMap project folder")
+    i.add_argument(
+        "--voxel",
+        type=non_negative_float,
+        default=0.0,
+        help="voxel size to downsample the imported cloud, metres (0: keep all)",
+    )
+    p.add_argument(
+        "--dsm-resolution",
+        type=positive_float,
+        default=0.2,
+        help="cell size of the DSM / heightfield and orthophoto, metres",
+    )
+    p.set_defaults(func=run_reconstruct)
+
+
+def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
+    from virtr.reconstruct import SfmConfig, run_sfm
+
+    cfg = SfmConfig(
+        max_image_size_px=args.max_image_size,
+        max_num_features=args.max_features,
+        matcher=args.matcher,
+        reference_cloud=str(args.reference_cloud) if args.reference_cloud else None,
+    )
+    result = run_sfm(args.site, cfg)
+    print(result.summary())
+    return Path(result.sfm_dir), result.to_dict(), cfg
+
+
+def _run_import(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
+    from virtr.reconstruct.import_backend import ImportConfig, ImportSource, import_reconstruction
+
+    source = ImportSource(
+        frame=args.frame,
+        crs=args.crs,
+        offset_m=tuple(args.offset) if args.offset else None,
+        nerfstudio=args.nerfstudio,
+        ns_cloud_world_frame=args.ns_world_frame,
+        colmap_to_site=args.colmap_to_site,
+        odm=args.odm,
+    )
+    cfg = ImportConfig(voxel_size_m=args.voxel, dsm_resolution_m=args.dsm_resolution)
+    result = import_reconstruction(args.site, args.cloud, args.mesh, source, cfg)
+    for w in result.warnings:
+        print(f"warning: {w}")
+    print(f"imported {len(result.recon.points_m):,} points -> {result.recon_dir}")
+    return Path(result.recon_dir), result.to_dict(), cfg
+
+
+def run_reconstruct(args: argparse.Namespace) -> int:
+    """Dispatch to the backend; write summary.json into the folder it produced."""
+    runners = {"sfm": _run_sfm, "import": _run_import}
+    out, figures, cfg = runners[args.backend](args)
+    write_summary(out, f"reconstruct --backend {args.backend}", figures, cfg)
+    print(f"summary: {out / 'summary.json'}")
+    return 0

@@ -1,0 +1,51 @@
+"""``virtr reconstruct`` on small inputs: import into SITE/recon, clear errors."""
+
+import json
+
+import numpy as np
+
+from virtr.cli.main import main
+from virtr.io.ply import write_cloud_ply
+from virtr.reconstruct.products import load_recon
+
+
+def _site(tmp_path):
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "site.json").write_text(
+        json.dumps({"geo_origin": {"lat_deg": 43.66, "lon_deg": -79.39, "alt_m": 100.0}})
+    )
+    return site
+
+
+def test_import_a_site_frame_cloud(tmp_path, capsys):
+    site = _site(tmp_path)
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(0, 20, (5000, 2)), rng.normal(0, 0.01, 5000)])
+    write_cloud_ply(tmp_path / "c.ply", pts)
+    argv = ["reconstruct", "--site", str(site), "--backend", "import", "--frame", "site"]
+    assert main([*argv, "--cloud", str(tmp_path / "c.ply"), "--dsm-resolution", "0.5"]) == 0
+    rec = load_recon(site)
+    np.testing.assert_allclose(rec.recon.points_m, pts, atol=1e-5)
+    assert rec.heightfield.resolution_m == 0.5
+    summary = json.loads((site / "recon" / "summary.json").read_text())
+    assert summary["figures"]["num_points"] == 5000
+    assert "imported 5,000 points" in capsys.readouterr().out
+
+
+def test_import_without_frame_names_the_options(tmp_path, capsys):
+    site = _site(tmp_path)
+    write_cloud_ply(tmp_path / "c.ply", np.random.default_rng(1).normal(size=(100, 3)))
+    code = main(["reconstruct", "--site", str(site), "--backend", "import",
+                 "--cloud", str(tmp_path / "c.ply")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "--crs" in err and "--frame site" in err
+    assert not (site / "recon").exists()
+
+
+def test_sfm_without_images_is_a_clear_error(tmp_path, capsys):
+    site = _site(tmp_path)
+    assert main(["reconstruct", "--site", str(site), "--backend", "sfm"]) == 2
+    err = capsys.readouterr().err
+    assert "images" in err and len(err.strip().splitlines()) == 1
+    assert not (site / "sfm").exists()
