@@ -72,11 +72,16 @@ def read_mesh_ply(
     if not path.is_file():
         raise DataError(f"mesh file {path} does not exist; check the path or regenerate it")
     try:
-        ply = PlyData.read(str(path))
+        try:  # fast path: all faces are triangles, read as a fixed-size array
+            ply = PlyData.read(str(path), known_list_len={"face": {"vertex_indices": 3}})
+            face = ply["face"].data
+            f = np.asarray(face["vertex_indices"]).astype(np.int32).reshape(-1, 3)
+        except Exception:  # mixed polygons or another list name: the general reader decides
+            ply = PlyData.read(str(path))
+            face = ply["face"].data
+            f = np.stack([np.asarray(x) for x in face["vertex_indices"]]).astype(np.int32)
         vert = ply["vertex"].data
-        face = ply["face"].data
         v = np.stack([vert["x"], vert["y"], vert["z"]], axis=1).astype(np.float64)
-        f = np.stack([np.asarray(x) for x in face["vertex_indices"]]).astype(np.int32)
     except Exception as exc:  # plyfile raises many kinds on corrupt input
         raise DataError(
             f"cannot read mesh {path}: {type(exc).__name__}: {exc}; the file is corrupt or not "
