@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from virtr.cli.main import main
 from virtr.io.ply import write_cloud_ply
@@ -49,3 +50,17 @@ def test_sfm_without_images_is_a_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "images" in err and len(err.strip().splitlines()) == 1
     assert not (site / "sfm").exists()
+
+
+def test_model_backend_from_the_command_line(tmp_path):
+    site = tmp_path / "site"
+    low = ["--ground-spacing", "2.0", "--heightfield-resolution", "0.5"]
+    assert main(["world", "--preset", "grassy", "--out", str(site), *low]) == 0
+    argv = ["reconstruct", "--site", str(site), "--backend", "model", "--point-spacing", "0.5"]
+    assert main([*argv, "--noise", "0.02", "--drift-amplitude", "0", "--seed", "4"]) == 0
+    figures = json.loads((site / "recon" / "summary.json").read_text())["figures"]
+    assert figures["noise_sigma_m"] == 0.02 and figures["seed"] == 4
+    # Noise along the normal: the median distance to the truth is 0.674 sigma.
+    assert figures["accuracy"]["accuracy_median_m"] == pytest.approx(0.674 * 0.02, rel=0.2)
+    assert (site / "truth" / "recon_mapping.json").is_file()
+    assert load_recon(site).recon.backend == "model"

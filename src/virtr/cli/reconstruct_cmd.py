@@ -8,7 +8,7 @@ from typing import Any
 
 from virtr.cli.common import non_negative_float, positive_float, write_summary
 
-BACKENDS = ("sfm", "import")
+BACKENDS = ("sfm", "import", "model")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +19,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "sfm: COLMAP (pycolmap, CPU) on SITE/images with EXIF GPS -> a metric, z-up model "
             "in the site frame in SITE/sfm. import: bring a cloud and/or mesh made by another "
-            "tool (nerfstudio export, OpenDroneMap, any file with a CRS) into SITE/recon. Every "
+            "tool (nerfstudio export, OpenDroneMap, any file with a CRS) into SITE/recon. model: "
+            "a fast reconstruction-error model of the twin (visible surfaces, noise, drift, "
+            "scale, holes, floaters) with its exact mapping to the truth in SITE/truth. Every "
             "run writes summary.json in the folder it produced."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -91,6 +93,50 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=0.0,
         help="voxel size to downsample the imported cloud, metres (0: keep all)",
     )
+    m = p.add_argument_group("reconstruction-error model (--backend model, twin only)")
+    m.add_argument(
+        "--point-spacing",
+        type=positive_float,
+        default=0.1,
+        help="spacing of the sampled cloud, metres",
+    )
+    m.add_argument(
+        "--noise",
+        type=non_negative_float,
+        default=0.05,
+        help="Gaussian noise sigma along the surface normal, metres",
+    )
+    m.add_argument(
+        "--drift-amplitude",
+        type=non_negative_float,
+        default=0.05,
+        help="bound of the smooth low-frequency deformation per axis, metres",
+    )
+    m.add_argument(
+        "--drift-wavelength",
+        type=positive_float,
+        default=50.0,
+        help="wavelength of the deformation, metres",
+    )
+    m.add_argument(
+        "--scale-error",
+        type=float,
+        default=0.0,
+        help="global scale error about the scene centre (0.01 = +1 %%)",
+    )
+    m.add_argument(
+        "--holes",
+        type=non_negative_float,
+        default=0.0,
+        help="share of the surface removed in round holes, 0..1",
+    )
+    m.add_argument(
+        "--floaters",
+        type=non_negative_float,
+        default=0.0,
+        help="outlier points added, as a share of the cloud",
+    )
+    m.add_argument("--seed", type=int, default=0, help="seed of the error model")
     p.add_argument(
         "--dsm-resolution",
         type=positive_float,
@@ -134,9 +180,34 @@ def _run_import(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
     return Path(result.recon_dir), result.to_dict(), cfg
 
 
+def _run_model(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
+    from virtr.reconstruct.model_backend import ModelBackendConfig, run_model_backend
+
+    cfg = ModelBackendConfig(
+        point_spacing_m=args.point_spacing,
+        noise_sigma_m=args.noise,
+        drift_amplitude_m=args.drift_amplitude,
+        drift_wavelength_m=args.drift_wavelength,
+        scale_error=args.scale_error,
+        hole_fraction=args.holes,
+        floater_fraction=args.floaters,
+        dsm_resolution_m=args.dsm_resolution,
+    )
+    result = run_model_backend(args.site, cfg, seed=args.seed)
+    f = result.figures
+    acc = f.get("accuracy", f)
+    if "accuracy_median_m" in acc:
+        print(
+            f"cloud-to-truth median {acc['accuracy_median_m'] * 100:.1f} cm, "
+            f"p90 {acc['accuracy_p90_m'] * 100:.1f} cm"
+        )
+    print(f"model reconstruction -> {result.recon_dir}, mapping {result.mapping_path}")
+    return Path(result.recon_dir), f, cfg
+
+
 def run_reconstruct(args: argparse.Namespace) -> int:
     """Dispatch to the backend; write summary.json into the folder it produced."""
-    runners = {"sfm": _run_sfm, "import": _run_import}
+    runners = {"sfm": _run_sfm, "import": _run_import, "model": _run_model}
     out, figures, cfg = runners[args.backend](args)
     write_summary(out, f"reconstruct --backend {args.backend}", figures, cfg)
     print(f"summary: {out / 'summary.json'}")
