@@ -13,7 +13,7 @@ EXIT_USER_ERROR = 2
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with one subcommand per pipeline stage."""
-    from virtr.cli import demo_cmd, reconstruct_cmd, sim_cmd, survey_cmd, world_cmd
+    from virtr.cli import demo_cmd, reconstruct_cmd, sim_cmd, survey_cmd, teach_cmd, world_cmd
 
     parser = argparse.ArgumentParser(
         prog="virtr",
@@ -30,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim_cmd.register(sub)
     survey_cmd.register(sub)
     reconstruct_cmd.register(sub)
+    teach_cmd.register(sub)
     demo_cmd.register(sub)
     return parser
 

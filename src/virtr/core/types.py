@@ -99,3 +99,81 @@ class TeachPath:
     def xy_m(self) -> np.ndarray:
         """(N, 2) positions in the map's xy plane, metres."""
         return self.T_map_base[:, :2, 3]
+
+
+VERTEX_KINDS = ("teach", "repeat")
+
+
+@dataclass(frozen=True)
+class Vertex:
+    """A vertex of the teach-and-repeat pose graph.
+
+    Attributes:
+        id: vertex id, unique in its route's graph (teach vertices first, 0..N-1).
+        stamp_ns: time of the pose, nanoseconds.
+        T_map_vertex: (4, 4) float64 pose of the vertex (the robot's base_link) in the map frame.
+        run_id: the run that made it (``"teach"`` for the teach pass, a repeat's run id).
+        kind: ``"teach"`` or ``"repeat"``.
+        submap_vertex_id: id of the teach vertex whose submap this vertex localizes against
+            (itself for a submap vertex), or None (repeat vertices, or no link).
+        T_submapvertex_vertex: (4, 4) pose of this vertex in its submap vertex's frame, or None.
+        arc_length_m: distance along the teach path from its start, metres (None if unknown).
+    """
+
+    id: int
+    stamp_ns: int
+    T_map_vertex: np.ndarray
+    run_id: str = "teach"
+    kind: str = "teach"
+    submap_vertex_id: int | None = None
+    T_submapvertex_vertex: np.ndarray | None = None
+    arc_length_m: float | None = None
+
+    def __post_init__(self) -> None:
+        from virtr.core.se3 import validate_pose
+
+        validate_pose(self.T_map_vertex, f"vertex {self.id} pose")
+        if self.kind not in VERTEX_KINDS:
+            raise InputError(f"vertex kind must be one of {VERTEX_KINDS}, got {self.kind!r}")
+        if (self.submap_vertex_id is None) != (self.T_submapvertex_vertex is None):
+            raise InputError(
+                f"vertex {self.id}: give both submap_vertex_id and T_submapvertex_vertex, or none"
+            )
+
+
+@dataclass(frozen=True)
+class Submap:
+    """Points of the map around one vertex, stored in that vertex's frame.
+
+    Attributes:
+        vertex_id: the submap vertex.
+        T_map_vertex: (4, 4) float64 pose of that vertex in the map frame.
+        points_vertex_m: (K, 3) float32 points in the vertex frame, metres.
+        normals_vertex: (K, 3) float32 unit surface normals in the vertex frame (sign
+            arbitrary, oriented to +z of the map where defined; point-to-plane ICP ignores it).
+        voxel_size_m: voxel edge the points were downsampled with (0 = full resolution).
+    """
+
+    vertex_id: int
+    T_map_vertex: np.ndarray
+    points_vertex_m: np.ndarray
+    normals_vertex: np.ndarray
+    voxel_size_m: float
+
+    def __post_init__(self) -> None:
+        k = len(self.points_vertex_m)
+        if np.shape(self.points_vertex_m) != (k, 3) or np.shape(self.normals_vertex) != (k, 3):
+            raise InputError(
+                f"submap {self.vertex_id}: points and normals must both be (K, 3), got "
+                f"{np.shape(self.points_vertex_m)} and {np.shape(self.normals_vertex)}"
+            )
+
+    @property
+    def num_points(self) -> int:
+        """Number of points K."""
+        return len(self.points_vertex_m)
+
+    def points_map_m(self) -> np.ndarray:
+        """(K, 3) float64 points in the map frame, metres."""
+        T = np.asarray(self.T_map_vertex, dtype=np.float64)
+        return np.asarray(self.points_vertex_m, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]

@@ -209,6 +209,91 @@ class BagWriter:
         topic = "/tf_static" if static else "/tf"
         self._write(topic, "tf2_msgs/msg/TFMessage", stamp_ns, m["tf2_msgs/msg/TFMessage"](out))
 
+    def write_pointcloud(
+        self,
+        topic: str,
+        stamp_ns: int,
+        frame_id: str,
+        points_m: np.ndarray,
+        normals: np.ndarray | None = None,
+    ) -> None:
+        """Write (K, 3) points (and optional (K, 3) normals) as a float32 PointCloud2 with
+        fields x, y, z [, normal_x, normal_y, normal_z], in ``frame_id``."""
+        m = self._ts.types
+        pts = np.asarray(points_m, dtype=np.float32).reshape(-1, 3)
+        names = ["x", "y", "z"]
+        cols = [pts]
+        if normals is not None:
+            nrm = np.asarray(normals, dtype=np.float32).reshape(-1, 3)
+            if len(nrm) != len(pts):
+                raise InputError("write_pointcloud needs one normal per point")
+            names += ["normal_x", "normal_y", "normal_z"]
+            cols.append(nrm)
+        data = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype="<f4")
+        PF = m["sensor_msgs/msg/PointField"]
+        fields = [
+            PF(name=n, offset=4 * i, datatype=PF.FLOAT32, count=1) for i, n in enumerate(names)
+        ]
+        step = 4 * len(names)
+        msg = m["sensor_msgs/msg/PointCloud2"](
+            header=_header(self._ts, stamp_ns, frame_id),
+            height=1,
+            width=len(pts),
+            fields=fields,
+            is_bigendian=False,
+            point_step=step,
+            row_step=step * len(pts),
+            data=data.view(np.uint8).reshape(-1),
+            is_dense=True,
+        )
+        self._write(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, msg)
+
+    def write_path(
+        self,
+        topic: str,
+        stamp_ns: int,
+        frame_id: str,
+        stamps_ns: np.ndarray,
+        T_frame_body: np.ndarray,
+    ) -> None:
+        """Write a nav_msgs/Path of (N, 4, 4) poses in ``frame_id`` stamped (N,) ns."""
+        m = self._ts.types
+        poses = []
+        for t, T in zip(np.asarray(stamps_ns), np.asarray(T_frame_body), strict=True):
+            p, q, _ = _pose_msgs(self._ts, T)
+            poses.append(
+                m["geometry_msgs/msg/PoseStamped"](
+                    header=_header(self._ts, int(t), frame_id),
+                    pose=m["geometry_msgs/msg/Pose"](position=p, orientation=q),
+                )
+            )
+        msg = m["nav_msgs/msg/Path"](header=_header(self._ts, stamp_ns, frame_id), poses=poses)
+        self._write(topic, "nav_msgs/msg/Path", stamp_ns, msg)
+
+    def write_navsatfix(
+        self,
+        topic: str,
+        stamp_ns: int,
+        frame_id: str,
+        lat_deg: float,
+        lon_deg: float,
+        alt_m: float,
+    ) -> None:
+        """Write a sensor_msgs/NavSatFix (WGS84 degrees, metres above the ellipsoid)."""
+        m = self._ts.types
+        St = m["sensor_msgs/msg/NavSatStatus"]
+        Fix = m["sensor_msgs/msg/NavSatFix"]
+        msg = Fix(
+            header=_header(self._ts, stamp_ns, frame_id),
+            status=St(status=St.STATUS_FIX, service=St.SERVICE_GPS),
+            latitude=float(lat_deg),
+            longitude=float(lon_deg),
+            altitude=float(alt_m),
+            position_covariance=np.zeros(9),
+            position_covariance_type=Fix.COVARIANCE_TYPE_UNKNOWN,
+        )
+        self._write(topic, "sensor_msgs/msg/NavSatFix", stamp_ns, msg)
+
 
 def read_bag_topics(path: str | os.PathLike[str]) -> dict[str, tuple[str, int]]:
     """Map topic -> (message type, message count) of a ROS 1/2 bag, for checks and listings."""

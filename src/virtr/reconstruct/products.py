@@ -5,7 +5,8 @@ complete reconstruction or the new one)::
 
     SITE/recon/cloud.ply        x y z nx ny nz red green blue, site ENU frame, metres
     SITE/recon/mesh.ply         triangle mesh with vertex colours (when the backend made one)
-    SITE/recon/heightfield.npz  DSM (surface_z_m), ground estimate (ground_z_m), coverage,
+    SITE/recon/heightfield.npz  DSM (surface_z_m), ground estimate (ground_z_m), coverage
+                                (cells holding points),
                                 in the same format as SITE/truth/heightfield.npz
     SITE/recon/orthophoto.png   top-down colour, RGBA (alpha 0 = no data), north up
     SITE/recon/orthophoto.pgw   its world file (pixel size and the map-frame centre of pixel 0,0)
@@ -91,21 +92,41 @@ def _fill_nearest(grid: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return grid[ri, ci]
 
 
+def _cell_median(cell: np.ndarray, z: np.ndarray, n_cells: int) -> np.ndarray:
+    """(n_cells,) median z of the points in each cell (NaN where a cell has none)."""
+    order = np.lexsort((z, cell))
+    c, zs = cell[order], z[order]
+    starts = np.flatnonzero(np.concatenate([[True], c[1:] != c[:-1]]))
+    counts = np.diff(np.append(starts, len(c)))
+    lo = zs[starts + (counts - 1) // 2]
+    hi = zs[starts + counts // 2]
+    out = np.full(n_cells, np.nan)
+    out[c[starts]] = (lo + hi) / 2.0
+    return out
+
+
 def rasterize(
     points_m: np.ndarray,
     colors: np.ndarray | None,
     resolution_m: float = 0.2,
     extent_xy_m: np.ndarray | None = None,
     ground_window_m: float = 30.0,
+    ground_tolerance_m: float = 0.2,
 ) -> tuple[Heightfield, np.ndarray, np.ndarray]:
     """DSM, ground estimate, coverage and orthophoto of a cloud on a regular grid.
 
-    The DSM cell height is the highest point in the cell; the ground is a grey opening of the
-    lowest points with a ``ground_window_m`` window (objects narrower than it are removed),
-    smoothed over 1 m; cells without points take the nearest cell's value.
+    The recipe, robust to reconstruction noise:
+
+    1. DSM: the median height of the points in each cell, then a 3 x 3 median filter; cells
+       without points take the nearest cell's value.
+    2. Ground: a grey opening of the DSM with a ``ground_window_m`` window removes objects
+       narrower than it; cells whose DSM lies within ``ground_tolerance_m`` of the opening are
+       ground and keep their DSM height, the others take the nearest ground cell's height;
+       the result is smoothed over 1 m and never lies above the DSM.
 
     Returns:
-        heightfield, coverage (H, W) bool, orthophoto (H, W, 4) uint8 RGBA (row 0 = min y).
+        heightfield, coverage (H, W) bool, orthophoto (H, W, 4) uint8 RGBA (row 0 = min y;
+        each cell shows the colour of its highest point).
     """
     from scipy import ndimage
 
@@ -121,19 +142,17 @@ def rasterize(
     c = np.round((p[:, 0] - lo[0]) / resolution_m).astype(np.int64)
     r = np.round((p[:, 1] - lo[1]) / resolution_m).astype(np.int64)
     keep = (c >= 0) & (c < W) & (r >= 0) & (r < H)
+    if not keep.any():
+        raise InputError("no point of the cloud falls inside the DSM extent")
     c, r, z = c[keep], r[keep], p[keep, 2]
     cell = r * W + c
-    top = np.full(H * W, -np.inf)
-    np.maximum.at(top, cell, z)
-    low = np.full(H * W, np.inf)
-    np.minimum.at(low, cell, z)
-    coverage = np.isfinite(top).reshape(H, W)
-    if not coverage.any():
-        raise InputError("no point of the cloud falls inside the DSM extent")
-    surface = _fill_nearest(top.reshape(H, W), coverage)
-    lowest = _fill_nearest(low.reshape(H, W), coverage)
+    med = _cell_median(cell, z, H * W).reshape(H, W)
+    coverage = np.isfinite(med)
+    surface = ndimage.median_filter(_fill_nearest(med, coverage), size=3)
     win = max(3, int(round(ground_window_m / resolution_m)) | 1)
-    ground = ndimage.grey_opening(lowest, size=(win, win))
+    opened = ndimage.grey_opening(surface, size=(win, win))
+    is_ground = surface - opened < ground_tolerance_m
+    ground = _fill_nearest(surface, is_ground) if is_ground.any() else opened
     ground = ndimage.uniform_filter(ground, size=max(1, int(round(1.0 / resolution_m))))
     ground = np.minimum(ground, surface)
     ortho = np.zeros((H * W, 4), dtype=np.uint8)

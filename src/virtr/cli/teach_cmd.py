@@ -1,0 +1,96 @@
+"""``virtr teach``: teach a route by driving the simulated robot over the reconstruction."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from virtr.cli.common import non_negative_float, positive_float, write_summary
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``teach`` to the top-level parser."""
+    p = sub.add_parser(
+        "teach",
+        help="virtual teach: drive the Warthog over SITE/recon along waypoints, record the path",
+        description=(
+            "Plan a route through the waypoints with a bounded turn radius, check that it is "
+            "drivable on the RECONSTRUCTION (slope, clearance to obstacles, reconstructed "
+            "area), drive it with the MuJoCo Warthog over the reconstruction's heightfield like "
+            "a careful pilot, and record the path at 20 Hz (start pose + relative transforms) "
+            "into SITE/routes/ROUTE/. Without --waypoints a twin site's default route is used. "
+            "Writes SITE/routes/ROUTE/summary.json."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--site", type=Path, required=True, help="site folder with SITE/recon")
+    p.add_argument("--route", required=True, help="route name (folder under SITE/routes)")
+    p.add_argument(
+        "--waypoints",
+        type=Path,
+        default=None,
+        help="CSV (x,y metres in the site frame, or lat,lon with --latlon) or GeoJSON "
+        "(WGS84 lon/lat LineString); default: the twin's default route",
+    )
+    p.add_argument("--latlon", action="store_true", help="a header-less CSV holds lat,lon deg")
+    p.add_argument(
+        "--marks",
+        type=Path,
+        default=None,
+        help="ground marks to drive alongside (CSV/GeoJSON); default: the twin's markers",
+    )
+    p.add_argument(
+        "--marker-offset",
+        type=float,
+        default=None,
+        help="drive with the marks at this lateral offset, metres (+ marks on the left)",
+    )
+    p.add_argument("--speed", type=positive_float, default=1.0, help="cruise speed, m/s")
+    p.add_argument(
+        "--min-turn-radius", type=positive_float, default=2.0, help="smallest turn radius, m"
+    )
+    p.add_argument(
+        "--wander",
+        type=non_negative_float,
+        default=0.02,
+        help="RMS of the pilot's slow lateral imprecision, metres (0: exact)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the pilot's imprecision")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="save even if the traversability check fails (problems become warnings)",
+    )
+    p.set_defaults(func=run_teach)
+
+
+def run_teach(args: argparse.Namespace) -> int:
+    """Parse -> PilotConfig -> teach_route -> SITE/routes/ROUTE/summary.json."""
+    from virtr.teach.pilot import PilotConfig, teach_route
+
+    cfg = PilotConfig(
+        cruise_speed_mps=args.speed,
+        min_turn_radius_m=args.min_turn_radius,
+        wander_sigma_m=args.wander,
+        marker_offset_m=args.marker_offset,
+        seed=args.seed,
+    )
+    result = teach_route(
+        args.site,
+        args.route,
+        waypoints=args.waypoints,
+        config=cfg,
+        marks=args.marks,
+        force=args.force,
+        latlon=args.latlon,
+    )
+    for w in result.warnings:
+        print(f"warning: {w}")
+    write_summary(result.route_dir, "teach", result.figures, cfg)
+    f = result.figures
+    print(
+        f"taught route '{args.route}': {f['length_m']:.1f} m in {f['duration_s']:.0f} s, "
+        f"{f['num_poses']} poses at 20 Hz, cross-track to the plan "
+        f"{f['cross_track_planned_rmse_m'] * 100:.1f} cm RMS -> {result.route_dir}"
+    )
+    return 0

@@ -1,0 +1,91 @@
+"""Configuration of path association (vertices and cylindrical submaps along a teach path)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from virtr.core.errors import ConfigError
+
+CROP_FRAMES = ("vertex", "map")
+SUBMAP_LINKS = ("nearest", "previous")
+
+
+@dataclass(frozen=True)
+class AssociationConfig:
+    """How a teach path and a reconstruction cloud become a teach map.
+
+    Defaults are the published ones (LT&R vertex spacing, VirT&R submaps); all are saved with
+    the map.
+    """
+
+    vertex_spacing_m: float = 0.3
+    """A new vertex once the path has moved at least this far (metres) since the last one."""
+    vertex_angle_deg: float = 10.0
+    """... or turned at least this much (degrees, SO(3) angle) since the last one."""
+    submap_spacing_m: float = 1.5
+    """A vertex gets a new submap once it is at least this far (metres) from the last submap
+    vertex ..."""
+    submap_angle_deg: float = 30.0
+    """... or turned at least this much (degrees) from it."""
+    crop_radius_m: float = 30.0
+    """Radius of the submap cylinder about the vertex's z axis, metres."""
+    crop_z_min_m: float = -5.0
+    """Bottom of the cylinder relative to the vertex origin, metres."""
+    crop_z_max_m: float = 15.0
+    """Top of the cylinder relative to the vertex origin, metres."""
+    crop_frame: str = "vertex"
+    """Frame whose z axis is the cylinder's axis: ``"vertex"`` (follows the robot's roll and
+    pitch, like its LiDAR's view; the T&R convention) or ``"map"`` (gravity aligned). The
+    submap is stored in the vertex frame either way."""
+    voxel_size_m: float = 0.9
+    """Voxel edge for downsampling, metres (0 = keep the cloud's full resolution). The grid is
+    aligned with the map frame and shared by all submaps; each voxel keeps its centroid."""
+    normal_neighbours: int = 16
+    """Neighbours (of the downsampled cloud) in the PCA that estimates each point's normal."""
+    submap_link: str = "nearest"
+    """Which submap a vertex points to: the ``"nearest"`` submap vertex along the path
+    (before or after it) or the ``"previous"`` one (VT&R3's live-teach convention)."""
+    keep_last_pose: bool = True
+    """Make the path's last pose a vertex even if closer than the spacing to the previous one."""
+    thin_submap_points: int = 500
+    """Submaps with fewer points than this are reported as a thin stretch of the map."""
+    allow_empty_submaps: bool = False
+    """Build the map even when some submaps are empty (the route leaves the cloud); by default
+    that is an error. A route with no map support at all is always an error."""
+
+    def __post_init__(self) -> None:
+        positive = ("vertex_spacing_m", "vertex_angle_deg", "submap_spacing_m", "crop_radius_m")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ConfigError(
+                    f"AssociationConfig.{name} must be > 0, got {getattr(self, name)!r}"
+                )
+        if not self.submap_angle_deg > 0:
+            raise ConfigError(f"submap_angle_deg must be > 0, got {self.submap_angle_deg}")
+        if not self.crop_z_min_m < self.crop_z_max_m:
+            raise ConfigError(
+                f"crop_z_min_m ({self.crop_z_min_m}) must be below crop_z_max_m "
+                f"({self.crop_z_max_m})"
+            )
+        if not self.voxel_size_m >= 0:
+            raise ConfigError(
+                f"voxel_size_m must be >= 0 (0 = no downsampling), got {self.voxel_size_m}"
+            )
+        if self.normal_neighbours < 3:
+            raise ConfigError(f"normal_neighbours must be >= 3, got {self.normal_neighbours}")
+        if self.crop_frame not in CROP_FRAMES:
+            raise ConfigError(f"crop_frame must be one of {CROP_FRAMES}, got {self.crop_frame!r}")
+        if self.submap_link not in SUBMAP_LINKS:
+            raise ConfigError(
+                f"submap_link must be one of {SUBMAP_LINKS}, got {self.submap_link!r}"
+            )
+        if self.thin_submap_points < 0:
+            raise ConfigError(f"thin_submap_points must be >= 0, got {self.thin_submap_points}")
+
+    @property
+    def crop_query_radius_m(self) -> float:
+        """xy radius in the map that surely holds the cylinder, whatever the vertex's tilt."""
+        if self.crop_frame == "map":
+            return self.crop_radius_m
+        dz = max(abs(self.crop_z_min_m), abs(self.crop_z_max_m))
+        return float((self.crop_radius_m**2 + dz**2) ** 0.5)
