@@ -13,7 +13,15 @@ EXIT_USER_ERROR = 2
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with one subcommand per pipeline stage."""
-    from virtr.cli import demo_cmd, reconstruct_cmd, sim_cmd, survey_cmd, teach_cmd, world_cmd
+    from virtr.cli import (
+        demo_cmd,
+        map_cmd,
+        reconstruct_cmd,
+        sim_cmd,
+        survey_cmd,
+        teach_cmd,
+        world_cmd,
+    )
 
     parser = argparse.ArgumentParser(
         prog="virtr",
@@ -31,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     survey_cmd.register(sub)
     reconstruct_cmd.register(sub)
     teach_cmd.register(sub)
+    map_cmd.register(sub)
     demo_cmd.register(sub)
     return parser
 
