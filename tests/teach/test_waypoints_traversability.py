@@ -96,3 +96,11 @@ def test_clearance_and_coverage_on_synthetic_grid():
     # half-width 0.69 -> clearance 0.185 m along the wall (corner effects within a cell).
     assert rep.issues[0].worst == pytest.approx(0.185, abs=0.13)
     assert rep.issues[1].start_arc_m == pytest.approx(45.0 - 0.125 - 0.76, abs=1.0)
+    # A tight clearance is reported but does not block; leaving the reconstruction does.
+    assert not rep.issues[0].blocking and rep.issues[1].blocking
+    assert not rep.drivable
+    tight = check_route(np.array([[0.0, 0.0], [40.0, 0.0]]), hf, cov)
+    assert not tight.ok and tight.drivable
+    assert tight.blocking_messages() == []
+    hit = check_route(np.array([[0.0, 1.2], [40.0, 1.2]]), hf, cov)
+    assert not hit.drivable and "clearance 0.00" in hit.blocking_messages()[0]

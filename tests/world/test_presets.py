@@ -30,7 +30,7 @@ def test_route_length_within_10_percent(preset):
 def _obstacle_distance(preset: str):
     scene = build_scene(preset, seed=0)
     # cell centres inside an obstacle overstate the clearance by up to one cell: use 0.1 m
-    # cells where the dome's 0.12 m tight passage must measure below 0.30 m
+    # cells where the dome's 0.18 m tight passage must measure below 0.30 m
     res = 0.1 if "tight_point" in scene.notes else 0.2
     hf = build_heightfield(scene, WorldConfig(heightfield_resolution_m=res))
     obst = (hf.surface_z_m - hf.ground_z_m) > 0.05

@@ -93,7 +93,8 @@ class TeachResult:
         planned_check, driven_check: traversability of the planned and the driven path.
         ruler: the virtual ruler at the marks, or None.
         completed: the pilot reached the end of the route.
-        warnings: issues that ``force`` let through.
+        warnings: tight clearances (reported, not blocking) and issues that ``force`` let
+            through.
         figures: JSON-ready summary (lengths, cross-track, curvature over 1 m steps, ruler).
         files: name -> path of each file written.
     """
@@ -277,10 +278,10 @@ def teach_route(
     tcfg = cfg.traversability
     planned_check = check_route(planned, hf, cov, tcfg)
     warnings = [f"planned route: {m}" for m in planned_check.messages()]
-    if warnings and not force:
+    if not planned_check.drivable and not force:
         raise InputError(
             f"route {route_name!r} cannot be driven over the reconstruction:\n  "
-            + "\n  ".join(planned_check.messages())
+            + "\n  ".join(planned_check.blocking_messages())
             + "\nmove the waypoints, or pass force=True to teach it anyway"
         )
     T, completed, reason = _drive(hf, planned, cfg)
@@ -294,10 +295,10 @@ def teach_route(
     stamps = cfg.start_stamp_ns + period * np.arange(len(T), dtype=np.int64)
     teach = TeachPath(stamps, T)
     driven_check = check_poses(teach.xy_m, np.asarray(se3.yaw_of(T)), hf, cov, tcfg)
-    if driven_check.issues and not force:
+    if not driven_check.drivable and not force:
         raise InputError(
             f"the driven path of route {route_name!r} fails its checks:\n  "
-            + "\n  ".join(driven_check.messages())
+            + "\n  ".join(driven_check.blocking_messages())
             + "\nraise min_turn_radius_m, move the waypoints, or pass force=True"
         )
     warnings += [f"driven path: {m}" for m in driven_check.messages()]

@@ -85,6 +85,13 @@ class TraversabilityIssue:
     worst: float
     limit: float
 
+    @property
+    def blocking(self) -> bool:
+        """True when the route cannot be driven here: too steep, outside the reconstruction, or
+        the footprint touching an obstacle. Clearance above 0 but below the margin is tight, not
+        blocking: it is reported (the paper's routes pass obstacles closer than 30 cm)."""
+        return self.kind != "clearance" or self.worst <= 0.0
+
     def describe(self) -> str:
         """One line for a person: what, where, how bad."""
         what = {
@@ -132,8 +139,17 @@ class TraversabilityReport:
 
     @property
     def ok(self) -> bool:
-        """True when no check fails."""
+        """True when no check fails (not even a tight clearance)."""
         return not self.issues
+
+    @property
+    def drivable(self) -> bool:
+        """True when no issue blocks the route (tight clearances allowed)."""
+        return not any(i.blocking for i in self.issues)
+
+    def blocking_messages(self) -> list[str]:
+        """One line per blocking issue."""
+        return [i.describe() for i in self.issues if i.blocking]
 
     def messages(self) -> list[str]:
         """One line per issue."""

@@ -29,7 +29,7 @@ from virtr.world.terrain import distance_to_polyline
 GEO = GeoOrigin(lat_deg=43.78220, lon_deg=-79.46520, alt_m=156.0)
 EXTENT = (-45.0, -40.0, 45.0, 40.0)
 WARTHOG_HALF_WIDTH_M = 0.69
-TIGHT_CLEARANCE_M = 0.12
+TIGHT_CLEARANCE_M = 0.18
 DOME_C, DOME_R = (0.0, 2.0), 12.0
 
 
