@@ -64,9 +64,13 @@ def test_refuses_route_through_building(teach_site):
     x_wall = xs[(xs <= -30.0) & obstacle[row]].max()  # the first obstacle cell west of x=-30
     expected = -30.0 - (x_wall + hf.resolution_m / 2 + 0.76 + 0.3)
     route = np.array([[-30.0, 10.0], [-60.0, 10.0]])
-    issue = check_route(route, hf, recon.coverage).issues[0]
-    assert issue.kind == "clearance"
-    assert issue.start_arc_m == pytest.approx(expected, abs=1.0)
+    issues = check_route(route, hf, recon.coverage).issues
+    tight, issue = issues[0], next(i for i in issues if i.blocking)
+    assert tight.kind == issue.kind == "clearance" and not tight.blocking
+    # Tight where the footprint comes within 0.3 m, blocked once it reaches 0.15 m into it.
+    assert tight.start_arc_m == pytest.approx(expected, abs=1.0)
+    assert issue.start_arc_m == pytest.approx(expected + 0.3 + 0.15, abs=1.0)
+    assert issue.worst < 0 < 0.3 + tight.worst
     with pytest.raises(InputError, match=rf"clearance .* from {issue.start_arc_m:.1f} m"):
         teach_route(teach_site, "wall", route, PilotConfig())
     assert not (teach_site / "routes" / "wall").exists()

@@ -103,4 +103,16 @@ def test_clearance_and_coverage_on_synthetic_grid():
     assert not tight.ok and tight.drivable
     assert tight.blocking_messages() == []
     hit = check_route(np.array([[0.0, 1.2], [40.0, 1.2]]), hf, cov)
-    assert not hit.drivable and "clearance 0.00" in hit.blocking_messages()[0]
+    assert not hit.drivable and hit.issues[0].worst < 0
+    assert "(tight)" not in hit.blocking_messages()[0]
+    assert "(tight)" in tight.messages()[0]
+
+
+def test_crossing_a_thin_fence_blocks():
+    g = np.zeros((81, 241))
+    s = g.copy()
+    s[:, 120] = 1.2  # a one-cell (0.25 m) fence across the route at x = 25 m
+    rep = check_route(np.array([[0.0, 0.0], [50.0, 0.0]]), _grid(g, s), None)
+    assert not rep.drivable
+    block = [i for i in rep.issues if i.blocking]
+    assert block[0].start_arc_m == pytest.approx(25.0 - 0.76 + 0.15, abs=0.5)

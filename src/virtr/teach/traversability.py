@@ -27,6 +27,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +48,12 @@ class TraversabilityConfig:
     obstacle_height_m: float = 0.3
     """A cell whose surface is this much above the ground is an obstacle, metres."""
     clearance_m: float = 0.3
-    """Smallest allowed distance from the footprint's edge to an obstacle, metres."""
+    """Smallest allowed distance from the footprint's edge to an obstacle, metres; closer is
+    reported as tight (not blocking)."""
+    collision_tolerance_m: float = 0.15
+    """The route is blocked where the footprint shrunk by this margin on every side holds an
+    obstacle cell, metres; overlap of the outer band alone is put down to reconstruction noise
+    and DSM cells, and reported as tight."""
     footprint_length_m: float = 1.52
     """Robot length along its x axis, metres (centred on base_link)."""
     footprint_width_m: float = 1.38
@@ -62,8 +68,8 @@ class TraversabilityConfig:
                   "footprint_width_m", "sample_spacing_m"):  # fmt: skip
             if not getattr(self, f) > 0:
                 raise ConfigError(f"TraversabilityConfig.{f} must be > 0, got {getattr(self, f)}")
-        if self.clearance_m < 0 or self.coverage_hole_m < 0:
-            raise ConfigError("clearance_m and coverage_hole_m must be >= 0")
+        if self.clearance_m < 0 or self.coverage_hole_m < 0 or self.collision_tolerance_m < 0:
+            raise ConfigError("clearance_m, collision_tolerance_m and coverage_hole_m must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -74,8 +80,10 @@ class TraversabilityIssue:
         kind: ``slope``, ``clearance`` or ``coverage``.
         start_arc_m, end_arc_m: arc length along the route where it starts and ends, metres.
         xy_m: (2,) map-frame position where it starts.
-        worst: worst value (slope deg, clearance m, uncovered footprint fraction).
+        worst: worst value (slope deg, signed clearance m (< 0: the footprint reaches into
+            obstacle cells), uncovered footprint fraction).
         limit: the limit it breaks (same unit).
+        blocking: the route cannot be driven here (see :attr:`TraversabilityConfig`).
     """
 
     kind: str
@@ -84,19 +92,14 @@ class TraversabilityIssue:
     xy_m: np.ndarray
     worst: float
     limit: float
-
-    @property
-    def blocking(self) -> bool:
-        """True when the route cannot be driven here: too steep, outside the reconstruction, or
-        the footprint touching an obstacle. Clearance above 0 but below the margin is tight, not
-        blocking: it is reported (the paper's routes pass obstacles closer than 30 cm)."""
-        return self.kind != "clearance" or self.worst <= 0.0
+    blocking: bool = True
 
     def describe(self) -> str:
         """One line for a person: what, where, how bad."""
         what = {
             "slope": f"ground slope {self.worst:.1f} deg > {self.limit:.1f} deg",
-            "clearance": f"clearance {self.worst:.2f} m to an obstacle < {self.limit:.2f} m",
+            "clearance": f"clearance {self.worst:.2f} m to an obstacle < {self.limit:.2f} m"
+            + ("" if self.blocking else " (tight)"),
             "coverage": f"{100 * self.worst:.0f} % of the footprint outside the reconstruction",
         }[self.kind]
         return (
@@ -113,6 +116,7 @@ class TraversabilityIssue:
             "xy_m": [float(v) for v in self.xy_m],
             "worst": self.worst,
             "limit": self.limit,
+            "blocking": self.blocking,
             "message": self.describe(),
         }
 
@@ -192,6 +196,20 @@ def _stretches(
     return out
 
 
+def _clearance_stretches(
+    clearance: np.ndarray,
+    hit: np.ndarray,
+    cfg: TraversabilityConfig,
+    s: np.ndarray,
+    xy: np.ndarray,
+) -> list[TraversabilityIssue]:
+    """Blocking stretches (``hit``: an obstacle inside the shrunk footprint), then tight ones."""
+    tight = (clearance < cfg.clearance_m) & ~hit
+    blocking = _stretches("clearance", hit, clearance, False, cfg.clearance_m, s, xy)
+    tights = _stretches("clearance", tight, clearance, False, cfg.clearance_m, s, xy)
+    return blocking + [dataclasses.replace(i, blocking=False) for i in tights]
+
+
 def check_poses(
     xy_m: np.ndarray,
     yaw_rad: np.ndarray,
@@ -226,12 +244,23 @@ def check_poses(
     # Clearance: distance transform to obstacle cells, minimum over the footprint.
     obstacle = (np.asarray(hf.surface_z_m) - np.asarray(hf.ground_z_m)) > cfg.obstacle_height_m
     if obstacle.any():
-        dist = ndimage.distance_transform_edt(~obstacle) * res - res / 2
-        dist = np.maximum(dist, 0.0)
+        # Signed distance to the obstacle cells' edges: < 0 inside (penetration depth).
+        outside = ndimage.distance_transform_edt(~obstacle) * res - res / 2
+        inside = ndimage.distance_transform_edt(obstacle) * res - res / 2
+        dist = np.where(obstacle, -np.maximum(inside, 0.0), np.maximum(outside, 0.0))
         d_fp, _ = _grid_lookup(hf, dist, fp)
         clearance = d_fp.min(axis=1)
+        # Blocked: the footprint shrunk by the tolerance holds an obstacle cell (so a thin
+        # fence crossed by the robot blocks, however shallow its signed distance).
+        tol = cfg.collision_tolerance_m
+        core = (np.abs(off[:, 0]) <= cfg.footprint_length_m / 2 - tol) & (
+            np.abs(off[:, 1]) <= cfg.footprint_width_m / 2 - tol
+        )
+        o_fp, _ = _grid_lookup(hf, obstacle, fp[:, core])
+        hit = o_fp.any(axis=1)
     else:
         clearance = np.full(len(xy), np.inf)
+        hit = np.zeros(len(xy), dtype=bool)
     # Coverage: footprint samples over covered cells (small holes closed), inside the grid.
     if coverage is None:
         cov = np.ones(hf.shape, dtype=bool)
@@ -246,9 +275,7 @@ def check_poses(
     uncovered = 1.0 - (c_fp & inside).mean(axis=1)
     issues = (
         _stretches("slope", slope > cfg.max_slope_deg, slope, True, cfg.max_slope_deg, s, xy)
-        + _stretches(
-            "clearance", clearance < cfg.clearance_m, clearance, False, cfg.clearance_m, s, xy
-        )  # fmt: skip
+        + _clearance_stretches(clearance, hit, cfg, s, xy)
         + _stretches("coverage", uncovered > 0, uncovered, True, 0.0, s, xy)
     )
     issues.sort(key=lambda i: i.start_arc_m)
