@@ -89,11 +89,11 @@ def test_extra_site_similarity_is_applied(tmp_path):
 
 
 def test_bad_dataparser_file_is_a_data_error(tmp_path):
-    with pytest.raises(DataError, match="cannot read"):
+    with pytest.raises(DataError, match="missing.json"):
         read_dataparser_transforms(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"transform": np.zeros((3, 4)).tolist(), "scale": 1.0}))
-    with pytest.raises(DataError, match="singular"):
+    with pytest.raises(DataError, match="not a rotation"):
         read_dataparser_transforms(bad)
 
 

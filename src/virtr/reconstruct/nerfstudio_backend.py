@@ -194,20 +194,12 @@ def read_dataparser_transforms(path: str | os.PathLike[str]) -> tuple[np.ndarray
     """``transform`` (3, 4) and ``scale`` of a nerfstudio dataparser_transforms.json.
 
     Raises:
-        DataError: missing, unreadable, or the transform is not 3x4 / invertible.
+        DataError: missing, unreadable, or the transform is not 3x4 with a rotation part.
     """
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-        T = np.asarray(doc["transform"], dtype=np.float64)
-        s = float(doc["scale"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise DataError(f"cannot read nerfstudio transforms {path}: {exc}") from None
-    if T.shape != (3, 4) or not np.all(np.isfinite(T)) or not (np.isfinite(s) and s > 0):
-        raise DataError(f"{path}: transform must be 3x4 and scale > 0, got {T.shape}, {s}")
-    if abs(np.linalg.det(T[:, :3])) < 1e-12:
-        raise DataError(f"{path}: the 3x3 part of the transform is singular")
-    return T, s
+    from virtr.io.nerfstudio import read_dataparser_transforms as read_io
+
+    dp = read_io(path)
+    return dp.transform, dp.scale
 
 
 def ns_to_colmap(points_ns: np.ndarray, transform: np.ndarray, scale: float) -> np.ndarray:
