@@ -8,7 +8,7 @@ from typing import Any
 
 from virtr.cli.common import non_negative_float, positive_float, write_summary
 
-BACKENDS = ("sfm", "import", "model")
+BACKENDS = ("sfm", "import", "model", "nerfstudio")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -92,6 +92,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=non_negative_float,
         default=0.0,
         help="voxel size to downsample the imported cloud, metres (0: keep all)",
+    )
+    n = p.add_argument_group("nerfstudio (--backend nerfstudio; needs `pip install virtr[nerf]`)")
+    n.add_argument(
+        "--ns-bin", type=Path, default=None, help="folder holding ns-train etc. (default: PATH)"
+    )
+    n.add_argument("--iterations", type=int, default=30000, help="nerfacto training iterations")
+    n.add_argument(
+        "--device",
+        choices=["auto", "cuda", "cpu"],
+        default="auto",
+        help="training device (auto: CUDA when available)",
     )
     m = p.add_argument_group("reconstruction-error model (--backend model, twin only)")
     m.add_argument(
@@ -205,9 +216,30 @@ def _run_model(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
     return Path(result.recon_dir), f, cfg
 
 
+def _run_nerfstudio(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
+    import dataclasses
+
+    from virtr.reconstruct.nerfstudio_backend import NerfstudioConfig, run_nerfstudio_backend
+
+    cfg = NerfstudioConfig(
+        ns_bin_dir=str(args.ns_bin) if args.ns_bin else None,
+        max_num_iterations=args.iterations,
+        device=args.device,
+    )
+    result = run_nerfstudio_backend(args.site, cfg)
+    figures = {k: v for k, v in dataclasses.asdict(result).items() if k != "commands"}
+    print(f"nerfstudio: {result.num_points:,} points on {result.device} -> {result.recon_dir}")
+    return Path(result.recon_dir), figures, cfg
+
+
 def run_reconstruct(args: argparse.Namespace) -> int:
     """Dispatch to the backend; write summary.json into the folder it produced."""
-    runners = {"sfm": _run_sfm, "import": _run_import, "model": _run_model}
+    runners = {
+        "sfm": _run_sfm,
+        "import": _run_import,
+        "model": _run_model,
+        "nerfstudio": _run_nerfstudio,
+    }
     out, figures, cfg = runners[args.backend](args)
     write_summary(out, f"reconstruct --backend {args.backend}", figures, cfg)
     print(f"summary: {out / 'summary.json'}")
