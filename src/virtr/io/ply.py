@@ -20,37 +20,55 @@ def write_mesh_ply(
 ) -> Path:
     """Write a triangle mesh as binary little-endian PLY, atomically.
 
+    Written with numpy record arrays (a list property of fixed length 3), so a million
+    triangles take well under a second; any PLY reader (plyfile, Open3D, MeshLab) reads it.
+
     Args:
-        vertices_m: (V, 3) float positions in metres (stored as float32 after subtracting nothing:
-            callers keep coordinates local, within a few km, so float32 keeps ~mm precision).
+        vertices_m: (V, 3) float positions in metres (stored as float32: callers keep
+            coordinates local, within a few km, so float32 keeps ~mm precision).
         triangles: (F, 3) vertex indices.
         vertex_colors: (V, 3) uint8 RGB or None.
         triangle_labels: (F,) uint8 semantic labels or None (face property ``label``).
     """
-    from plyfile import PlyData, PlyElement
-
     v = np.asarray(vertices_m, dtype=np.float64)
     f = np.asarray(triangles, dtype=np.int64)
-    vdtype = [("x", "f4"), ("y", "f4"), ("z", "f4")]
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+        raise DataError(
+            f"mesh must be (V, 3) vertices and (F, 3) triangles, got {v.shape}, {f.shape}"
+        )
+    vdtype = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    header = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment written by virtr",
+        f"element vertex {len(v)}",
+        "property float x",
+        "property float y",
+        "property float z",
+    ]
     if vertex_colors is not None:
         vdtype += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+        header += ["property uchar red", "property uchar green", "property uchar blue"]
     vert = np.empty(len(v), dtype=vdtype)
     vert["x"], vert["y"], vert["z"] = v[:, 0], v[:, 1], v[:, 2]
     if vertex_colors is not None:
         c = np.asarray(vertex_colors, dtype=np.uint8)
         vert["red"], vert["green"], vert["blue"] = c[:, 0], c[:, 1], c[:, 2]
-    fdtype = [("vertex_indices", "i4", (3,))]
+    fdtype = [("n", "u1"), ("vertex_indices", "<i4", (3,))]
+    header += [f"element face {len(f)}", "property list uchar int vertex_indices"]
     if triangle_labels is not None:
         fdtype.append(("label", "u1"))
+        header.append("property uchar label")
+    header.append("end_header")
     face = np.empty(len(f), dtype=fdtype)
+    face["n"] = 3
     face["vertex_indices"] = f.astype(np.int32)
     if triangle_labels is not None:
         face["label"] = np.asarray(triangle_labels, dtype=np.uint8)
-    ply = PlyData(
-        [PlyElement.describe(vert, "vertex"), PlyElement.describe(face, "face")], text=False
-    )
-    with atomic_path(path) as tmp:
-        ply.write(str(tmp))
+    with atomic_path(path) as tmp, open(tmp, "wb") as out:
+        out.write(("\n".join(header) + "\n").encode("ascii"))
+        out.write(vert.tobytes())
+        out.write(face.tobytes())
     return Path(path)
 
 
