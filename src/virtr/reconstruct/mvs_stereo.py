@@ -1,0 +1,359 @@
+"""Two-view stereo of the ``mvs`` backend: views from a COLMAP model, pairs, SGBM depth maps.
+
+Conventions: a :class:`View` holds an undistorted, resized photo and its pinhole intrinsics in
+the OpenCV pixel convention (centre of the upper-left pixel at (0, 0)); COLMAP's principal
+point (upper-left pixel centre at (0.5, 0.5)) is shifted by -0.5 px when read. Camera frame
+x right, y down, z forward; ``X_cam = R_cam_site @ X_site + t_cam_site`` (metres, site ENU:
+virtr's SfM writes the model already georegistered).
+
+:func:`pair_depth` is the two-view step: rectify the pair with ``cv2.stereoRectify``, turn
+vertical or mirrored epipolar geometry into OpenCV's left/right layout (transpose / flip), run
+``StereoSGBM`` over the disparity range the shared sparse points predict, and map the disparity
+back to a depth map on the reference view's own pixel grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from virtr.core.errors import DataError
+from virtr.reconstruct.mvs_config import MvsConfig
+
+_DIST = {  # COLMAP camera model -> (fx, fy, cx, cy indices, OpenCV distortion indices)
+    "SIMPLE_PINHOLE": ((0, 0, 1, 2), ()),
+    "PINHOLE": ((0, 1, 2, 3), ()),
+    "SIMPLE_RADIAL": ((0, 0, 1, 2), (3,)),
+    "RADIAL": ((0, 0, 1, 2), (3, 4)),
+    "OPENCV": ((0, 1, 2, 3), (4, 5, 6, 7)),
+    "FULL_OPENCV": ((0, 1, 2, 3), (4, 5, 6, 7, 8, 9, 10, 11)),
+}
+
+
+@dataclass
+class View:
+    """One registered photo, ready for stereo.
+
+    Attributes:
+        name: image file name.
+        K: (3, 3) float64 pinhole intrinsics of ``rgb`` (OpenCV pixel convention), pixels.
+        R_cam_site: (3, 3) float64 rotation site -> camera.
+        t_cam_site: (3,) float64 translation, metres.
+        rgb: (H, W, 3) uint8 undistorted, resized photo.
+        texture: (H, W) uint8 contrast-normalised grey image that SGBM matches.
+        point_ids: (P,) int64 ids of the sparse 3D points the image observes.
+    """
+
+    name: str
+    K: np.ndarray
+    R_cam_site: np.ndarray
+    t_cam_site: np.ndarray
+    rgb: np.ndarray
+    texture: np.ndarray
+    point_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def centre_m(self) -> np.ndarray:
+        """(3,) camera centre in the site frame, metres."""
+        return -self.R_cam_site.T @ self.t_cam_site
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) pixels."""
+        return self.rgb.shape[:2]
+
+
+def camera_intrinsics(model: str, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(3, 3) K in the OpenCV pixel convention and the OpenCV distortion vector of a COLMAP camera.
+
+    Raises:
+        DataError: an unsupported (e.g. fisheye) camera model.
+    """
+    if model not in _DIST:
+        raise DataError(
+            f"the mvs backend supports the COLMAP camera models {sorted(_DIST)}, not {model}; "
+            "re-run SfM with SfmConfig(camera_model='SIMPLE_RADIAL') or undistort the photos"
+        )
+    (ifx, ify, icx, icy), idist = _DIST[model]
+    p = np.asarray(params, np.float64)
+    K = np.array([[p[ifx], 0, p[icx] - 0.5], [0, p[ify], p[icy] - 0.5], [0, 0, 1.0]])
+    dist = np.zeros(max(4, len(idist)))
+    dist[: len(idist)] = p[list(idist)]
+    return K, dist
+
+
+def normalise_texture(rgb: np.ndarray, sigma_px: float) -> np.ndarray:
+    """(H, W) uint8 grey image with local mean removed and local contrast equalised.
+
+    ``(g - mean_sigma(g)) / sqrt(var_sigma(g) + 0.5^2)`` clipped to +-3 std and mapped to
+    0..255; ``sigma_px`` 0 returns the plain grey image.
+    """
+    import cv2
+
+    g = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    if sigma_px <= 0:
+        return g
+    g = g.astype(np.float32)
+    hp = g - cv2.GaussianBlur(g, (0, 0), sigma_px)
+    sd = np.sqrt(cv2.GaussianBlur(hp * hp, (0, 0), sigma_px) + 0.25)
+    return np.clip(128.0 + 42.0 * hp / sd, 0, 255).astype(np.uint8)
+
+
+def load_view(rec, image, images_dir: Path, config: MvsConfig) -> View:
+    """A :class:`View` of one registered pycolmap image: read, resize, undistort, normalise.
+
+    Raises:
+        DataError: the photo is missing or unreadable.
+    """
+    import cv2
+
+    path = images_dir / image.name
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DataError(f"cannot read {path}, an image of SITE/sfm; restore SITE/images")
+    cam = rec.cameras[image.camera_id]
+    K, dist = camera_intrinsics(cam.model.name, cam.params)
+    H0, W0 = bgr.shape[:2]
+    if (cam.width, cam.height) != (W0, H0):
+        raise DataError(
+            f"{path} is {W0} x {H0} px but its SfM camera is {cam.width} x {cam.height}; "
+            "the photos changed after SfM: re-run SfM"
+        )
+    s = config.image_scale
+    W, H = max(16, round(W0 * s)), max(16, round(H0 * s))
+    sx, sy = W / W0, H / H0
+    if (W, H) != (W0, H0):
+        bgr = cv2.resize(bgr, (W, H), interpolation=cv2.INTER_AREA)
+    # scale in the continuous (COLMAP) convention, then back to OpenCV's
+    Ks = K.copy()
+    Ks[0, 0], Ks[1, 1] = K[0, 0] * sx, K[1, 1] * sy
+    Ks[0, 2], Ks[1, 2] = (K[0, 2] + 0.5) * sx - 0.5, (K[1, 2] + 0.5) * sy - 0.5
+    if np.any(dist != 0):
+        bgr = cv2.undistort(bgr, Ks, dist, None, Ks)
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    pose = image.cam_from_world()
+    ids = [p.point3D_id for p in image.points2D if p.has_point3D()]
+    return View(
+        name=image.name,
+        K=Ks,
+        R_cam_site=np.asarray(pose.rotation.matrix(), np.float64),
+        t_cam_site=np.asarray(pose.translation, np.float64),
+        rgb=rgb,
+        texture=normalise_texture(rgb, config.local_contrast_sigma_px),
+        point_ids=np.unique(np.asarray(ids, np.int64)),
+    )
+
+
+@dataclass(frozen=True)
+class PairChoice:
+    """Stereo partners and check views of each view (indices into the view list)."""
+
+    partners: list[list[int]]
+    """Per view, the views it is rectified against (best first)."""
+
+    neighbours: list[list[int]]
+    """Per view, the views its depths are checked in: its partners, then the views within
+    ``max_view_angle_deg`` sharing the most sparse points."""
+
+    angle_deg: dict[tuple[int, int], float]
+    """Median triangulation angle of each chosen pair's shared points, degrees."""
+
+
+def choose_pairs(views: list[View], xyz_by_id: dict[int, np.ndarray], config: MvsConfig):
+    """Pick stereo partners from the sparse co-visibility (shared points, angle, view angle).
+
+    A pair qualifies with >= ``min_shared_points`` shared points, a median triangulation angle
+    in [min, max] and optical axes within ``max_view_angle_deg``; its score is
+    ``shared * min(1, angle / 10 deg)``. The check views of a view are its partners, then
+    the views within ``max_view_angle_deg`` by shared points. Returns a :class:`PairChoice`.
+    """
+    from scipy import sparse
+
+    ids = np.unique(np.concatenate([v.point_ids for v in views] + [np.zeros(0, np.int64)]))
+    rows = np.concatenate([np.full(len(v.point_ids), i) for i, v in enumerate(views)])
+    cols = np.searchsorted(ids, np.concatenate([v.point_ids for v in views]))
+    P = np.array([xyz_by_id[int(k)] for k in ids]).reshape(-1, 3)
+    A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(views), len(ids)))
+    shared = (A @ A.T).toarray()
+    np.fill_diagonal(shared, 0)
+    axes = np.array([v.R_cam_site[2] for v in views])
+    partners, neighbours, angles = [], [], {}
+    cos_max = np.cos(np.radians(config.max_view_angle_deg))
+    for i, vi in enumerate(views):
+        order = [j for j in np.argsort(-shared[i], kind="stable") if shared[i, j] > 0]
+        scored = []
+        for j in order[: 4 * config.check_views]:
+            if shared[i, j] < config.min_shared_points:
+                break
+            view_angle = np.degrees(np.arccos(np.clip(axes[i] @ axes[j], -1, 1)))
+            if view_angle > config.max_view_angle_deg:
+                continue
+            common = np.intersect1d(vi.point_ids, views[j].point_ids, assume_unique=True)
+            X = P[np.searchsorted(ids, common)]
+            a = X - vi.centre_m
+            b = X - views[j].centre_m
+            cos = np.sum(a * b, 1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+            ang = float(np.degrees(np.median(np.arccos(np.clip(cos, -1, 1)))))
+            if config.min_triangulation_angle_deg <= ang <= config.max_triangulation_angle_deg:
+                scored.append((shared[i, j] * min(1.0, ang / 10.0), int(j), ang))
+        scored.sort(key=lambda s: -s[0])
+        partners.append([j for _, j, _ in scored[: config.pairs_per_view]])
+        # check views: the partners, then similar viewpoints by shared points (a view from a
+        # very different direction rarely has a depth for the same pixel)
+        similar = [int(j) for j in order if axes[i] @ axes[j] >= cos_max and j not in partners[i]]
+        neighbours.append((partners[i] + similar)[: config.check_views])
+        for _, j, ang in scored[: config.pairs_per_view]:
+            angles[(i, j)] = ang
+    return PairChoice(partners, neighbours, angles)
+
+
+def _sgbm(config: MvsConfig, width_px: int, min_disp: int, num_disp: int):
+    import cv2
+
+    scale = width_px / 500.0  # block size and speckle window are set for ~500 px wide images
+    bs = max(3, int(round(config.sgbm_block_size * scale)) | 1)
+    modes = {"sgbm": cv2.STEREO_SGBM_MODE_SGBM, "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+             "hh": cv2.STEREO_SGBM_MODE_HH, "hh4": cv2.STEREO_SGBM_MODE_HH4}  # fmt: skip
+    return cv2.StereoSGBM_create(
+        minDisparity=min_disp,
+        numDisparities=num_disp,
+        blockSize=bs,
+        P1=int(config.sgbm_p1 * bs * bs),
+        P2=int(config.sgbm_p2 * bs * bs),
+        disp12MaxDiff=1,
+        preFilterCap=31,
+        uniquenessRatio=config.sgbm_uniqueness_ratio,
+        speckleWindowSize=int(round(60 * scale * scale)),
+        speckleRange=2,
+        mode=modes[config.sgbm_mode],
+    )
+
+
+def rotated_180(v: View) -> View:
+    """The same view with its image turned by 180 deg (camera rolled about its optical axis),
+    so that stereo with a view from the opposite flight direction rectifies without a 90 deg
+    turn of both images."""
+    Hh, Ww = v.shape
+    K = v.K.copy()
+    K[0, 2], K[1, 2] = (Ww - 1) - K[0, 2], (Hh - 1) - K[1, 2]
+    flip = np.diag([-1.0, -1.0, 1.0])
+    return View(v.name, K, flip @ v.R_cam_site, flip @ v.t_cam_site, v.rgb[::-1, ::-1],
+                np.ascontiguousarray(v.texture[::-1, ::-1]), v.point_ids)  # fmt: skip
+
+
+def refine_disparity(
+    left: np.ndarray, right: np.ndarray, disp: np.ndarray, iterations: int = 2, window: int = 7
+) -> np.ndarray:
+    """Sub-pixel refinement of an SGBM disparity map by 1D Lucas-Kanade on the image pair.
+
+    SGBM's parabola fit pulls disparities towards whole pixels ("pixel locking", up to
+    ~0.25 px); here each valid disparity d (``left(x) = right(x - d)``) is moved by
+    ``-sum(e g) / sum(g^2)`` over a ``window`` box, with ``e = left - right(x - d)`` and ``g``
+    the x-gradient of the warped right image, ``iterations`` times; steps are capped at 1 px.
+    Pixels whose window has no gradient keep their disparity. Returns float32 (0 = invalid).
+    """
+    import cv2
+
+    L = cv2.GaussianBlur(left.astype(np.float32), (0, 0), 0.8)
+    Rt = cv2.GaussianBlur(right.astype(np.float32), (0, 0), 0.8)
+    G = cv2.Sobel(Rt, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+    H, W = disp.shape
+    xs, ys = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
+    valid = disp > 0
+    d = disp.copy()
+    for _ in range(iterations):
+        mx = xs - d
+        Rw = cv2.remap(Rt, mx, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        Gw = cv2.remap(G, mx, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        e = (L - Rw) * valid
+        Gw = Gw * valid
+        num = cv2.boxFilter(e * Gw, -1, (window, window), normalize=False)
+        den = cv2.boxFilter(Gw * Gw, -1, (window, window), normalize=False)
+        step = np.where(den > 1e-3 * window * window, -num / np.maximum(den, 1e-12), 0.0)
+        d = np.where(valid, d + np.clip(step, -1.0, 1.0), 0.0).astype(np.float32)
+    return d
+
+
+def pair_depth(
+    vi: View, vj: View, shared_xyz_m: np.ndarray, config: MvsConfig
+) -> tuple[np.ndarray, dict]:
+    """Depth map of view ``vi`` from stereo with ``vj``.
+
+    Args:
+        vi, vj: reference and partner views (same image size).
+        shared_xyz_m: (P, 3) sparse points both observe, site frame; they set the disparity
+            search range.
+        config: SGBM parameters and caps.
+
+    Returns:
+        (H, W) float32 depth along vi's optical axis, metres (0 = no estimate), on vi's pixel
+        grid; and facts of the pair (disparity range, valid share, rectification layout).
+    """
+    import cv2
+
+    H, W = vi.shape
+    R = vj.R_cam_site @ vi.R_cam_site.T
+    if R[0, 0] + R[1, 1] < 0:  # rolled > 90 deg (e.g. opposite flight lines): turn vj around
+        vj = rotated_180(vj)
+        R = vj.R_cam_site @ vi.R_cam_site.T
+    T = vj.t_cam_site - R @ vi.t_cam_site
+    zero = np.zeros(5)
+    R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(
+        vi.K, zero, vj.K, zero, (W, H), R, T.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY, alpha=1
+    )
+    m1 = cv2.initUndistortRectifyMap(vi.K, None, R1, P1, (W, H), cv2.CV_32FC1)
+    m2 = cv2.initUndistortRectifyMap(vj.K, None, R2, P2, (W, H), cv2.CV_32FC1)
+    left = cv2.remap(vi.texture, *m1, cv2.INTER_LINEAR, borderValue=0)
+    right = cv2.remap(vj.texture, *m2, cv2.INTER_LINEAR, borderValue=0)
+    vertical = abs(P2[1, 3]) > abs(P2[0, 3])
+    axis = 1 if vertical else 0
+    shift = P2[axis, 3]  # f * baseline (signed); disparity d = x1 - x2 = -shift / Z_rect
+    flip = shift > 0
+    if vertical:
+        left, right = left.T.copy(), right.T.copy()
+    if flip:
+        left, right = left[:, ::-1].copy(), right[:, ::-1].copy()
+    # disparity range of the shared sparse points, with a margin
+    X1 = (vi.R_cam_site @ shared_xyz_m.T).T + vi.t_cam_site
+    z_rect = (R1 @ X1.T)[2]
+    d = np.abs(shift) / z_rect[z_rect > 0]
+    info = {"vertical": bool(vertical), "flip": bool(flip), "baseline_m": float(np.linalg.norm(T))}
+    if len(d) < 5:
+        return np.zeros((H, W), np.float32), dict(info, valid=0.0, reason="no sparse range")
+    lo, hi = np.percentile(d, [1, 99])
+    margin = 0.3 * (hi - lo) + 4.0
+    min_disp = max(0, int(np.floor(lo - margin)))
+    num_disp = int(np.ceil((hi + margin - min_disp) / 16.0)) * 16
+    room = (left.shape[1] - min_disp - 8) // 16 * 16  # SGBM needs min + num < image width
+    num_disp = int(min(max(16, num_disp), config.max_disparities, room))
+    if num_disp < 16:
+        return np.zeros((H, W), np.float32), dict(info, valid=0.0, reason="disparity > width")
+    disp = _sgbm(config, left.shape[1], min_disp, num_disp).compute(left, right)
+    disp = disp.astype(np.float32) / 16.0
+    disp[disp < min_disp] = 0.0
+    if config.subpixel_iterations:
+        disp = refine_disparity(left, right, disp, config.subpixel_iterations)
+    if flip:
+        disp = disp[:, ::-1]
+    if vertical:
+        disp = disp.T
+    disp = np.ascontiguousarray(disp)
+    # each pixel of vi -> its rectified position; sample the disparity there
+    U, V = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    uv1 = np.stack([U, V, np.ones_like(U)], axis=-1).reshape(-1, 3)
+    rays = uv1 @ (R1 @ np.linalg.inv(vi.K)).T  # rectified-frame rays with z_cam = 1
+    pr = rays @ P1[:, :3].T
+    mapx = (pr[:, 0] / pr[:, 2]).reshape(H, W).astype(np.float32)
+    mapy = (pr[:, 1] / pr[:, 2]).reshape(H, W).astype(np.float32)
+    valid = (disp > 0).astype(np.float32)
+    dval = cv2.remap(disp, mapx, mapy, cv2.INTER_LINEAR, borderValue=0)
+    full = cv2.remap(valid, mapx, mapy, cv2.INTER_LINEAR, borderValue=0) > 0.999
+    near = cv2.remap(disp, mapx, mapy, cv2.INTER_NEAREST, borderValue=0)
+    ok = full & (np.abs(dval - near) < 1.0) & (dval > 0)
+    depth = np.zeros((H, W), np.float32)
+    rz = rays[:, 2].reshape(H, W)
+    depth[ok] = (np.abs(shift) / dval[ok]) / rz[ok]
+    info.update(valid=float(ok.mean()), min_disparity=min_disp, num_disparities=num_disp)
+    return depth, info

@@ -1,0 +1,174 @@
+"""The ``mvs`` dense backend on a synthetic, exactly known scene (textured plane + 2 m box seen
+by four nadir cameras at 15 m, rendered by virtr.survey; poses known, no SfM)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mvs_scene import camera, make_site, poses, render, true_height
+
+from virtr.core.errors import ConfigError, DataError
+from virtr.reconstruct.mvs import MvsConfig, read_sfm_model, run_mvs
+from virtr.reconstruct.mvs_fusion import VoxelAccumulator, combine_depths, consistency_filter
+from virtr.reconstruct.mvs_stereo import (
+    View,
+    camera_intrinsics,
+    choose_pairs,
+    load_view,
+    pair_depth,
+)
+
+FAST = MvsConfig(image_scale=1.0, poisson_depth=7, mesh_voxel_m=0.2)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return render(seed=0)
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    return make_site(tmp_path_factory.mktemp("mvs_site"))
+
+
+@pytest.fixture(scope="module")
+def views(site):
+    rec, _ = read_sfm_model(site)
+    ims = sorted(rec.images.values(), key=lambda im: im.name)
+    xyz = {int(k): np.asarray(p.xyz) for k, p in rec.points3D.items()}
+    return [load_view(rec, im, site / "images", FAST) for im in ims], xyz
+
+
+def _shared(views, xyz, i, j):
+    ids = np.intersect1d(views[i].point_ids, views[j].point_ids)
+    return np.array([xyz[int(k)] for k in ids])
+
+
+@pytest.mark.parametrize(("i", "j"), [(0, 1), (1, 0), (1, 3), (0, 2)])
+def test_sgbm_depth_matches_the_rendered_truth(scene, views, i, j):
+    """Horizontal, mirrored and vertical epipolar layouts all give depth within 0.4 %."""
+    _, depth_true = scene
+    vs, xyz = views
+    d, info = pair_depth(vs[i], vs[j], _shared(vs, xyz, i, j), FAST)
+    ok = (d > 0) & (depth_true[i] > 0)
+    rel = np.abs(d[ok] - depth_true[i][ok]) / depth_true[i][ok]
+    assert info["valid"] > 0.55, info
+    assert np.median(rel) < 0.004, (info, np.median(rel))
+    assert np.percentile(rel, 90) < 0.012
+
+
+def test_pairs_come_from_covisibility(views):
+    vs, xyz = views
+    choice = choose_pairs(vs, xyz, FAST)
+    assert all(len(p) == FAST.pairs_per_view for p in choice.partners)
+    assert 3 in choice.partners[1] or 0 in choice.partners[1]  # nearest views
+    assert all(i not in nb for i, nb in enumerate(choice.neighbours))
+    assert all(5.0 < a < 30.0 for a in choice.angle_deg.values())  # 3-6 m baseline at 15 m
+
+
+def test_consistency_filter_removes_injected_outliers(scene):
+    _, depth_true = scene
+    cam = camera()
+    K = cam.K - np.array([[0, 0, 0.5], [0, 0, 0.5], [0, 0, 0]])  # OpenCV pixel convention
+    vs = []
+    for T in poses():
+        R = T[:3, :3].T
+        vs.append(View("v", K, R, -R @ T[:3, 3], np.zeros((1, 1, 3), np.uint8), np.zeros((1, 1))))
+    rng = np.random.default_rng(3)
+    d1 = depth_true[1].astype(np.float32).copy()
+    bad = (rng.random(d1.shape) < 0.05) & (d1 > 0)
+    d1[bad] *= rng.choice([0.9, 1.1], bad.sum())
+    others = [(depth_true[j].astype(np.float32), vs[j]) for j in (0, 2, 3)]
+    X, idx, count, n_valid = consistency_filter(d1, vs[1], others, 0.01, 2)
+    assert n_valid == int((d1 > 0).sum())
+    kept_bad = bad.ravel()[idx].sum()
+    assert kept_bad <= 0.005 * bad.sum(), kept_bad
+    assert len(idx) > 0.6 * (~bad & (d1 > 0)).sum()  # most good pixels survive
+    assert np.all(count >= 2)
+    err = X[:, 2] - true_height(X[:, :2])
+    assert np.median(np.abs(err)) < 0.01  # true depths stay on the surface (box edges aside)
+
+
+def test_combine_depths_averages_agreeing_and_drops_conflicting():
+    a = np.array([[10.0, 10.0, 0.0, 10.0]], np.float32)
+    b = np.array([[10.02, 0.0, 12.0, 11.0]], np.float32)
+    out = combine_depths([a, b], 0.01)
+    assert np.allclose(out, [[10.01, 10.0, 12.0, 0.0]], atol=1e-5)
+
+
+def test_voxel_merge_is_the_mean_and_independent_of_batching():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0, 1, (5000, 3))
+    rgb = rng.integers(0, 255, (5000, 3)).astype(np.uint8)
+    results = []
+    for batch in (100, 10**6):
+        acc = VoxelAccumulator(0.25, batch_points=batch)
+        for k in range(0, 5000, 700):
+            acc.add(pts[k : k + 700], rgb[k : k + 700])
+        results.append(acc.result())
+    (p1, c1, _), (p2, c2, _) = results
+    assert len(p1) == 64 and np.allclose(p1, p2, atol=1e-12) and np.array_equal(c1, c2)
+    key = np.floor(pts / 0.25).astype(int)
+    sel = np.all(key == key[0], axis=1)
+    j = np.argmin(np.linalg.norm(p1 - pts[sel].mean(axis=0), axis=1))
+    assert np.allclose(p1[j], pts[sel].mean(axis=0), atol=1e-12)
+
+
+def test_run_mvs_writes_cloud_and_mesh(site):
+    from virtr.reconstruct.products import load_recon
+
+    r = run_mvs(site, FAST)
+    f = r.figures
+    assert f["views_used"] == 4 and f["pairs"] == 8
+    assert f["points_raw"] >= f["points_filtered"] > f["points_fused"] > 20_000
+    assert set(f["seconds"]) >= {"load", "pairs", "stereo", "fusion", "normals", "mesh", "write"}
+    loaded = load_recon(site)
+    assert loaded.meta["backend"] == "mvs" and loaded.meta["has_mesh"]
+    p = loaded.recon.points_m
+    err = np.abs(p[:, 2] - true_height(p[:, :2]))
+    assert np.median(err) < 0.03 and np.percentile(err, 90) < 0.10, np.percentile(err, [50, 90])
+    assert loaded.recon.normals is not None and np.median(loaded.recon.normals[:, 2]) > 0.95
+    m = loaded.recon.mesh
+    assert len(m.triangles) > 1000 and m.vertex_colors is not None
+    assert np.median(np.abs(m.vertices_m[:, 2] - true_height(m.vertices_m[:, :2]))) < 0.05
+    lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)  # mesh cropped to the cloud
+    assert np.all(m.vertices_m[:, :2] > lo - 0.5) and np.all(m.vertices_m[:, :2] < hi + 0.5)
+    assert (site / "recon" / "orthophoto.png").is_file()
+    assert (site / "recon" / "heightfield.npz").is_file()
+
+
+def test_no_sfm_model_asks_to_run_sfm(tmp_path):
+    (tmp_path / "images").mkdir()
+    with pytest.raises(DataError, match="run SfM first"):
+        run_mvs(tmp_path, FAST)
+
+
+def test_a_model_with_one_image_is_refused(tmp_path, scene):
+    from virtr.reconstruct.posed_model import write_posed_model
+
+    _, depth = scene
+    write_posed_model(tmp_path / "sfm", ["a.png"], poses()[:1], camera(), depth[:1])
+    with pytest.raises(DataError, match=r"1 registered image.*needs >= 2"):
+        run_mvs(tmp_path, FAST)
+
+
+def test_missing_photo_is_a_data_error(tmp_path, scene):
+    from virtr.reconstruct.posed_model import write_posed_model
+
+    _, depth = scene
+    write_posed_model(tmp_path / "sfm", ["a.png", "b.png"], poses()[:2], camera(), depth[:2])
+    with pytest.raises(DataError, match="cannot read"):
+        run_mvs(tmp_path, FAST)
+
+
+def test_camera_models_and_config_checks():
+    K, dist = camera_intrinsics("SIMPLE_RADIAL", np.array([500.0, 320.0, 240.0, -0.05]))
+    assert np.allclose(K, [[500, 0, 319.5], [0, 500, 239.5], [0, 0, 1]])
+    assert np.allclose(dist, [-0.05, 0, 0, 0])
+    with pytest.raises(DataError, match="camera model"):
+        camera_intrinsics("OPENCV_FISHEYE", np.zeros(8))
+    with pytest.raises(ConfigError, match="sgbm_block_size"):
+        MvsConfig(sgbm_block_size=4)
+    with pytest.raises(ConfigError, match="image_scale"):
+        MvsConfig(image_scale=2.0)
+    assert Path(__file__).is_file()
