@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
 from virtr.cli.common import non_negative_float, positive_float, write_summary
 
-BACKENDS = ("sfm", "import", "model", "nerfstudio")
+BACKENDS = ("sfm", "mvs", "nerfstudio", "import", "model")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,8 +19,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="structure from motion with georegistration, then a dense backend, into SITE/recon",
         description=(
             "sfm: COLMAP (pycolmap, CPU) on SITE/images with EXIF GPS -> a metric, z-up model "
-            "in the site frame in SITE/sfm. import: bring a cloud and/or mesh made by another "
-            "tool (nerfstudio export, OpenDroneMap, any file with a CRS) into SITE/recon. model: "
+            "in the site frame in SITE/sfm. mvs / nerfstudio: SfM (unless --reuse-sfm), then "
+            "CPU multi-view stereo or nerfacto -> SITE/recon. import: bring a cloud and/or mesh "
+            "made by another tool (nerfstudio export, OpenDroneMap, any file with a CRS) into "
+            "SITE/recon. model: "
             "a fast reconstruction-error model of the twin (visible surfaces, noise, drift, "
             "scale, holes, floaters) with its exact mapping to the truth in SITE/truth. Every "
             "run writes summary.json in the folder it produced."
@@ -41,6 +44,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=["auto", "exhaustive", "sequential", "spatial"],
         default="auto",
         help="auto: exhaustive up to 60 photos, then spatial from GPS",
+    )
+    s.add_argument(
+        "--reuse-sfm",
+        action="store_true",
+        help="mvs/nerfstudio: use the existing SITE/sfm instead of running SfM again",
+    )
+    s.add_argument(
+        "--mvs-scale",
+        type=positive_float,
+        default=0.5,
+        help="mvs: resize factor of the photos before stereo (the main CPU knob)",
     )
     s.add_argument(
         "--reference-cloud",
@@ -216,6 +230,27 @@ def _run_model(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
     return Path(result.recon_dir), f, cfg
 
 
+def _sfm_first(args: argparse.Namespace) -> dict[str, Any]:
+    """Run SfM unless --reuse-sfm finds a model; its figures go into the dense summary."""
+    if args.reuse_sfm and (args.site / "sfm" / "report.json").is_file():
+        return json.loads((args.site / "sfm" / "report.json").read_text())
+    _, figures, _ = _run_sfm(args)
+    return figures
+
+
+def _run_mvs(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
+    from virtr.reconstruct.mvs import run_mvs
+    from virtr.reconstruct.mvs_config import MvsConfig
+
+    sfm = _sfm_first(args)
+    cfg = MvsConfig(image_scale=args.mvs_scale)
+    result = run_mvs(args.site, cfg)
+    for w in result.warnings:
+        print(f"warning: {w}")
+    print(result.summary())
+    return Path(result.recon_dir), {"sfm": sfm, "mvs": result.figures}, cfg
+
+
 def _run_nerfstudio(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
     import dataclasses
 
@@ -226,8 +261,10 @@ def _run_nerfstudio(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any
         max_num_iterations=args.iterations,
         device=args.device,
     )
+    sfm = _sfm_first(args)
     result = run_nerfstudio_backend(args.site, cfg)
     figures = {k: v for k, v in dataclasses.asdict(result).items() if k != "commands"}
+    figures["sfm"] = sfm
     print(f"nerfstudio: {result.num_points:,} points on {result.device} -> {result.recon_dir}")
     return Path(result.recon_dir), figures, cfg
 
@@ -236,6 +273,7 @@ def run_reconstruct(args: argparse.Namespace) -> int:
     """Dispatch to the backend; write summary.json into the folder it produced."""
     runners = {
         "sfm": _run_sfm,
+        "mvs": _run_mvs,
         "import": _run_import,
         "model": _run_model,
         "nerfstudio": _run_nerfstudio,
