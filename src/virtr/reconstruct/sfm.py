@@ -278,6 +278,16 @@ def _merge_others(rec, others: list, enu: dict, config: SfmConfig, warnings: lis
             fit = _fit_to_gps(other, enu, config)
         except (DataError, InputError):
             continue
+        # A component whose own poses do not agree with its GPS is mis-reconstructed (e.g. a
+        # few images on a low-texture field): merging it would plant floaters downstream.
+        inlier_share = float(np.mean(fit.inliers))
+        if inlier_share < 0.8 or np.median(fit.residuals_m) > config.gps_inlier_threshold_m / 2:
+            warnings.append(
+                f"left out a disconnected component of {other.num_reg_images()} images: its "
+                f"poses disagree with GPS ({100 * inlier_share:.0f} % within "
+                f"{config.gps_inlier_threshold_m} m, median {np.median(fit.residuals_m):.1f} m)"
+            )
+            continue
         _apply(other, fit.S_dst_src)
         added = merge_georegistered(rec, other)
         if added:
