@@ -84,3 +84,34 @@ def fbm2(
         norm += amp
         amp *= persistence
     return total / norm
+
+
+def speckle(points_m: np.ndarray, seed: int, quantum_m: float = 1.0 / 64.0) -> np.ndarray:
+    """(N,) white noise in [0, 1): one independent value per point of (N, 2) or (N, 3) points.
+
+    Points are quantised to ``quantum_m`` before hashing, so distinct mesh vertices (spaced
+    much more than a quantum apart) get independent values and the same point always gets
+    the same value. On per-vertex colours this is the finest texture a mesh can carry.
+    """
+    p = np.asarray(points_m, dtype=np.float64)
+    p = p.reshape(len(p), -1)
+    q = np.rint(p / float(quantum_m)).astype(np.int64)
+    h = hash_uniform(q[:, 0], q[:, 1], seed)
+    if q.shape[1] > 2:
+        h = hash_uniform(q[:, 2], (h * 2.0**31).astype(np.int64), seed + 1)
+    return h
+
+
+def smoothstep(lo: float, hi: float, x: np.ndarray) -> np.ndarray:
+    """Hermite step from 0 (x <= lo) to 1 (x >= hi)."""
+    t = np.clip((np.asarray(x, dtype=np.float64) - lo) / (hi - lo), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def ridges(xy_m: np.ndarray, seed: int, scale_m: float, width: float = 0.04) -> np.ndarray:
+    """(N,) crack-like network in [0, 1]: 1 on the zero set of fbm noise, 0 away from it.
+
+    ``width`` is the half-width in noise units (~ a fraction of ``scale_m``).
+    """
+    n = fbm2(xy_m, seed, scale_m, octaves=3, persistence=0.45)
+    return np.exp(-((n / width) ** 2))

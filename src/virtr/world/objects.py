@@ -15,7 +15,7 @@ import numpy as np
 
 from virtr.core.labels import SemanticLabel as L
 from virtr.world import primitives as pr
-from virtr.world.noise import fbm2, hash_uniform
+from virtr.world.noise import fbm2, hash_uniform, smoothstep, speckle
 from virtr.world.scene import Block, Building, Car, Dome, Fence, Paint, Pole, Tree
 
 Footprint = tuple  # ("rect", cx, cy, hx, hy, yaw, ztop) | ("disc", cx, cy, r, ztop) | ...
@@ -74,6 +74,11 @@ def _tex(u: np.ndarray, v: np.ndarray, seed: int, scale: float, octaves: int = 3
     return fbm2(np.column_stack([u, v]), seed, scale, octaves)
 
 
+def _grain(v: np.ndarray, seed: int, amp: float) -> np.ndarray:
+    """(V, 1) per-vertex brightness factor 1 +- amp (independent per vertex position)."""
+    return (1.0 + amp * (2.0 * speckle(v, seed) - 1.0))[:, None]
+
+
 def _building(o: Building, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     hx, hy = o.size_xy_m[0] / 2, o.size_xy_m[1] / 2
     cx, cy = o.center_xy_m
@@ -82,10 +87,21 @@ def _building(o: Building, ctx: ObjectContext) -> tuple[list[Part], list[Footpri
         (cx, cy), (hx, hy), o.yaw_rad, z0 - 0.3, z0 + o.height_m, ctx.facade_cell_m
     )
     sd = ctx.seed * 1000 + o.uid
-    wall = np.asarray(o.wall_rgb, float)[None] * (
-        1.0 + 0.10 * _tex(u, w, sd, 4.0)[:, None] + 0.06 * _tex(u, w, sd + 1, 0.8)[:, None]
-    )
     h = w - 0.3  # height above ground
+    # weathered render / brick: panels, vertical rain streaks, per-vertex grain
+    panel = hash_uniform(np.floor(u / 1.2).astype(np.int64), np.floor(h / 0.9).astype(np.int64), sd)
+    streak = _tex(u * 4.0, w * 0.25, sd + 5, 1.0, 2)
+    wall = (
+        np.asarray(o.wall_rgb, float)[None]
+        * (
+            1.0
+            + 0.10 * _tex(u, w, sd, 4.0)[:, None]
+            + 0.16 * _tex(u, w, sd + 1, 0.8)[:, None]
+            + 0.2 * (panel[:, None] - 0.5)
+            - 0.14 * smoothstep(0.2, 0.5, streak)[:, None]
+        )
+        * _grain(v, sd + 6, 0.25)
+    )
     if o.style == "windows":
         win = ((u % 3.0) > 0.7) & ((u % 3.0) < 2.3) & ((h % 3.2) > 0.9) & ((h % 3.2) < 2.3)
     elif o.style == "glass":
@@ -93,11 +109,28 @@ def _building(o: Building, ctx: ObjectContext) -> tuple[list[Part], list[Footpri
     else:
         win = np.zeros(len(u), dtype=bool)
     win &= (h > 0.5) & (h < o.height_m - 0.6) & ~roof
-    glass = np.array([58.0, 72.0, 92.0])[None] * (1.0 + 0.35 * _tex(u, w, sd + 2, 2.5)[:, None])
-    col = np.where(win[:, None], glass, wall)
-    gravel = np.array([104.0, 102.0, 98.0])[None] * (
-        1.0 + 0.15 * _tex(u, w, sd + 3, 3.0)[:, None] + 0.12 * _tex(u, w, sd + 4, 0.7)[:, None]
+    pane = hash_uniform(
+        np.floor(u / 1.5).astype(np.int64), np.floor(h / 3.2).astype(np.int64), sd + 7
     )
+    glass = (
+        np.array([58.0, 72.0, 92.0])[None]
+        * (1.0 + 0.35 * _tex(u, w, sd + 2, 2.5)[:, None] + 0.5 * (pane[:, None] - 0.5))
+        * _grain(v, sd + 8, 0.1)
+    )
+    col = np.where(win[:, None], glass, wall)
+    roof_xy = v[:, :2]
+    stones = speckle(roof_xy, sd + 9)
+    cells = np.floor(roof_xy / 0.8).astype(np.int64)
+    sheets = hash_uniform(cells[:, 0], cells[:, 1], sd + 12)  # patched membrane, debris
+    gravel = np.array([104.0, 102.0, 98.0])[None] * (
+        1.0
+        + 0.15 * fbm2(roof_xy, sd + 3, 3.0, 3)[:, None]
+        + 0.3 * fbm2(roof_xy, sd + 4, 0.8, 2)[:, None]
+        + 1.2 * (stones[:, None] - 0.5)
+        + 0.5 * (sheets[:, None] - 0.5)
+        - 0.35 * smoothstep(0.25, 0.45, fbm2(roof_xy, sd + 10, 2.5, 2))[:, None]  # damp, tar
+    )
+    gravel = np.where((speckle(roof_xy, sd + 11) > 0.93)[:, None], gravel * 1.4, gravel)
     col = np.where(roof[:, None], gravel, col)
     fp = [("rect", cx, cy, hx, hy, o.yaw_rad, z0 + o.height_m)]
     return [_part(v, f, col, L.BUILDING)], fp
@@ -111,7 +144,11 @@ def _block(o: Block, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
         (cx, cy), (hx, hy), o.yaw_rad, z0 - 0.05, z0 + o.height_m, ctx.object_cell_m
     )
     sd = ctx.seed * 1000 + o.uid
-    col = np.asarray(o.rgb, float)[None] * (1.0 + 0.15 * _tex(u, w, sd, 0.6)[:, None])
+    col = (
+        np.asarray(o.rgb, float)[None]
+        * (1.0 + 0.15 * _tex(u, w, sd, 0.6)[:, None] + 0.12 * _tex(u, w, sd + 1, 2.0)[:, None])
+        * _grain(v, sd + 2, 0.2)
+    )
     label = L[o.label.upper()]
     return [_part(v, f, col, label)], [("rect", cx, cy, hx, hy, o.yaw_rad, z0 + o.height_m)]
 
@@ -126,7 +163,7 @@ def _car(o: Car, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     v1, f1, u1, w1, r1 = pr.box_surface(
         (cx, cy), (hx, hy), o.yaw_rad, z0 - 0.05, body_top, ctx.object_cell_m
     )
-    c1 = paint * (1.0 + 0.06 * _tex(u1, w1, sd, 1.0)[:, None])
+    c1 = paint * (1.0 + 0.06 * _tex(u1, w1, sd, 1.0)[:, None]) * _grain(v1, sd + 2, 0.08)
     c1 = np.where(((w1 < 0.35) & ~r1)[:, None], np.array([[35.0, 35.0, 38.0]]), c1)
     # cabin, shifted slightly rearward along the car's x axis
     c, s = math.cos(o.yaw_rad), math.sin(o.yaw_rad)
@@ -140,7 +177,7 @@ def _car(o: Car, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
         z0 + o.height_m,
         ctx.object_cell_m,
     )
-    c2 = paint * (1.0 + 0.06 * _tex(u2, w2, sd + 1, 1.0)[:, None])
+    c2 = paint * (1.0 + 0.06 * _tex(u2, w2, sd + 1, 1.0)[:, None]) * _grain(v2, sd + 3, 0.08)
     glass = (~r2) & (w2 > 0.06) & (w2 < (o.height_m - 0.58 * o.height_m) - 0.04)
     c2 = np.where(glass[:, None], np.array([[40.0, 50.0, 62.0]]), c2)
     fp = [
@@ -214,7 +251,7 @@ def _fence(o: Fence, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
         )
         mesh_ = (np.abs(((u + w) % 0.5) - 0.25) < 0.06) | (np.abs(((u - w) % 0.5) - 0.25) < 0.06)
         col = np.where(mesh_[:, None], 118.0, 165.0) * np.ones((1, 3))
-        col = col * (1.0 + 0.1 * _tex(u, w, sd + k, 1.5)[:, None])
+        col = col * (1.0 + 0.1 * _tex(u, w, sd + k, 1.5)[:, None]) * _grain(v, sd + k + 50, 0.1)
         parts.append(_part(v, f, col, L.FENCE))
         fps.append(("rect", mid[0], mid[1], seg / 2, o.thickness_m / 2, yaw, z0 + o.height_m))
         n_posts = max(1, int(math.ceil(seg / 2.5)))
@@ -248,6 +285,7 @@ def _dome(o: Dome, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     panel = 0.9 + 0.1 * hash_uniform(np.floor(a), np.floor(b), sd)
     col = np.array([[226.0, 224.0, 216.0]]) * panel[:, None]
     col = col * (1.0 + 0.05 * fbm2(np.column_stack([lon * R, lat * R]), sd, 2.0, 3))[:, None]
+    col = col * _grain(v, sd + 1, 0.06)
     col = np.where(frame[:, None], np.array([[95.0, 97.0, 102.0]]), col)
     return [_part(v, f, col, L.BUILDING)], [("dome", cx, cy, R, z0)]
 
@@ -257,6 +295,9 @@ def _paint(o: Paint, ctx: ObjectContext) -> tuple[list[Part], list[Footprint]]:
     z = ctx.height_bare(xy) + 0.008
     sd = ctx.seed * 1000 + o.uid
     col = np.asarray(o.rgb, float)[None] * (1.0 + 0.06 * fbm2(xy, sd, 0.5, 2))[:, None]
+    # worn paint: patches and per-vertex wear towards a dark road grey
+    wear = 0.45 * speckle(xy, sd + 1) + 0.35 * smoothstep(0.0, 0.5, fbm2(xy, sd + 2, 2.0, 2))
+    col = col + (np.array([[90.0, 90.0, 92.0]]) - col) * np.clip(wear, 0.0, 0.7)[:, None]
     return [_part(np.column_stack([xy, z]), f, col, L.MARKING)], []
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from virtr.core.errors import ConfigError
 from virtr.core.labels import SemanticLabel
-from virtr.world.noise import fbm2
+from virtr.world.noise import fbm2, hash_uniform, ridges, smoothstep, speckle
 from virtr.world.scene import Region, TerrainSpec
 
 
@@ -40,7 +40,7 @@ class Material:
 
 MATERIALS: dict[str, Material] = {
     "grass": Material(SemanticLabel.GROUND, (74, 118, 50), 0.22, 0.18, 14.0, 8.0),
-    "asphalt": Material(SemanticLabel.ROAD, (72, 72, 76), 0.12, 0.22, 4.0, 5.0),
+    "asphalt": Material(SemanticLabel.ROAD, (94, 94, 97), 0.12, 0.12, 4.0, 5.0),
     "concrete": Material(SemanticLabel.GROUND, (168, 166, 158), 0.08, 0.10, 4.0, 6.0, 1.5),
     "gravel": Material(SemanticLabel.GROUND, (142, 126, 102), 0.15, 0.25, 8.0, 4.0),
     "dirt": Material(SemanticLabel.GROUND, (118, 96, 70), 0.18, 0.20, 8.0, 5.0),
@@ -203,7 +203,13 @@ class TerrainField:
         return t.z_m if snow else t.z_bare_m
 
     def colors(self, xy_m: np.ndarray, sample: TerrainSample) -> np.ndarray:
-        """(N, 3) float RGB (0..255) of the ground at points (N, 2) with multi-octave texture."""
+        """(N, 3) float RGB (0..255) of the ground at points (N, 2) with multi-scale texture.
+
+        Each material has a base colour with coarse (metres) and fine brightness noise and a
+        per-channel tint, then its own detail (:data:`_DETAIL`): per-vertex speckle (aggregate,
+        blades, stones), cracks, patches and stains, so that photos of the ground carry
+        high-contrast texture at every scale from one vertex spacing to tens of metres.
+        """
         q = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
         seed = self.spec.seed
         out = np.zeros((len(q), 3))
@@ -219,6 +225,7 @@ class TerrainField:
             rgb = np.asarray(m.rgb, dtype=np.float64)[None, :] * bright[:, None]
             for ch in range(3):
                 rgb[:, ch] += m.tint * fbm2(p, seed + 307 + 11 * ch + k, 3.0, octaves=2)
+            rgb = _DETAIL[name](p, rgb, seed * 131 + 503 + 37 * k)
             if m.slab_m > 0:
                 f = np.abs(((p / m.slab_m) + 0.5) % 1.0 - 0.5) * m.slab_m
                 seam = np.min(f, axis=1) < 0.06
@@ -227,7 +234,91 @@ class TerrainField:
         depth = sample.snow_depth_m
         if np.any(depth > 0):
             w = np.clip(depth / max(self.spec.snow.depth_m, 1e-9), 0.0, 1.0)[:, None]
-            snow_rgb = SNOW_RGB[None, :] * (1.0 + 0.04 * fine[:, None])
+            grain = speckle(q, seed + 409)
+            snow_rgb = SNOW_RGB[None, :] * (1.0 + 0.04 * fine[:, None] - 0.10 * grain[:, None])
             snow_rgb = snow_rgb - 12.0 * np.clip(fbm2(q, seed + 401, 4.0, 3), 0, 1)[:, None]
+            snow_rgb = snow_rgb - 30.0 * ridges(q, seed + 419, 3.0, 0.05)[:, None]
             out = (1.0 - w) * out + w * snow_rgb
-        return out
+        return np.clip(out, 0.0, 255.0)
+
+
+def _jitter(p: np.ndarray, rgb: np.ndarray, sd: int, amp: float) -> np.ndarray:
+    """Per-vertex per-channel colour jitter of +-amp (0..255 units)."""
+    for ch in range(3):
+        rgb[:, ch] += amp * (2.0 * speckle(p, sd + 7 * ch) - 1.0)
+    return rgb
+
+
+def _asphalt(p: np.ndarray, rgb: np.ndarray, sd: int) -> np.ndarray:
+    s, s2 = speckle(p, sd), speckle(p, sd + 1)
+    b = 1.0 + 1.0 * (s - 0.5) + 0.35 * fbm2(p, sd + 2, 1.2, 3)  # aggregate
+    b = np.where(s2 > 0.93, b * 1.45, b)  # light stones
+    b = np.where(s2 < 0.05, b * 0.62, b)  # voids
+    b *= 1.0 - 0.38 * smoothstep(0.22, 0.34, fbm2(p, sd + 3, 4.5, 3))  # tar / sealed patches
+    crack = ridges(p, sd + 4, 6.0, 0.035) * smoothstep(-0.2, 0.1, fbm2(p, sd + 5, 4.0, 2))
+    b *= 1.0 - 0.55 * crack
+    oil = smoothstep(0.38, 0.62, fbm2(p, sd + 6, 1.6, 2))  # oil stains and drips
+    oil *= smoothstep(0.0, 0.3, fbm2(p, sd + 8, 9.0, 2))
+    b *= 1.0 - 0.45 * oil
+    # tyre marks: streaks along x and along y, in patches
+    tx = fbm2(p * np.array([0.12, 1.8]), sd + 9, 1.0, 2)
+    ty = fbm2(p * np.array([1.8, 0.12]), sd + 10, 1.0, 2)
+    b *= 1.0 - 0.22 * smoothstep(0.25, 0.5, np.maximum(tx, ty))
+    rgb = rgb * b[:, None]
+    rgb[:, 0] += 10.0 * oil  # brownish stains
+    return _jitter(p, rgb, sd + 11, 3.0)
+
+
+def _grass(p: np.ndarray, rgb: np.ndarray, sd: int) -> np.ndarray:
+    s, s2 = speckle(p, sd), speckle(p, sd + 1)
+    b = 1.0 + 0.8 * (s - 0.5) + 0.35 * fbm2(p, sd + 2, 1.2, 3)  # blades and tufts
+    b = np.where(s2 < 0.10, b * 0.55, b)  # dark gaps between tufts
+    b *= 1.0 - 0.3 * smoothstep(0.3, 0.5, fbm2(p, sd + 3, 2.2, 2))  # lush dark clumps
+    rgb = rgb * b[:, None]
+    dry = smoothstep(0.15, 0.45, fbm2(p, sd + 4, 7.0, 3))  # dry / worn patches
+    straw = np.array([[158.0, 146.0, 92.0]]) * (0.8 + 0.4 * s)[:, None]
+    rgb = rgb + (straw - rgb) * (0.75 * dry)[:, None]
+    light = s2 > 0.9  # sunlit yellowish blades
+    rgb[light] += np.array([38.0, 32.0, 6.0])
+    return _jitter(p, rgb, sd + 11, 9.0)
+
+
+def _gravel(p: np.ndarray, rgb: np.ndarray, sd: int) -> np.ndarray:
+    s, s2 = speckle(p, sd), speckle(p, sd + 1)
+    b = 1.0 + 0.7 * (s - 0.5) + 0.2 * fbm2(p, sd + 2, 1.2, 2)
+    b = np.where(s2 > 0.85, b * 1.35, b)  # pale stones
+    b = np.where(s2 < 0.10, b * 0.6, b)  # shadows between stones
+    b *= 1.0 - 0.3 * smoothstep(0.25, 0.5, fbm2(p, sd + 3, 3.0, 2))  # damp / compacted ruts
+    rgb = rgb * b[:, None]
+    return _jitter(p, rgb, sd + 11, 14.0)
+
+
+def _concrete(p: np.ndarray, rgb: np.ndarray, sd: int) -> np.ndarray:
+    slab = np.floor(p / 1.5 + 0.5).astype(np.int64)
+    b = 0.92 + 0.16 * hash_uniform(slab[:, 0], slab[:, 1], sd + 12)  # per-slab tone
+    s = speckle(p, sd)
+    b = b + 0.22 * (s - 0.5) + 0.08 * fbm2(p, sd + 2, 0.7, 2)
+    b *= 1.0 - 0.3 * smoothstep(0.3, 0.55, fbm2(p, sd + 3, 2.0, 2))  # stains
+    b *= 1.0 - 0.45 * ridges(p, sd + 4, 5.0, 0.03)  # cracks
+    rgb = rgb * b[:, None]
+    return _jitter(p, rgb, sd + 11, 4.0)
+
+
+def _dirt(p: np.ndarray, rgb: np.ndarray, sd: int) -> np.ndarray:
+    s, s2 = speckle(p, sd), speckle(p, sd + 1)
+    b = 1.0 + 0.6 * (s - 0.5) + 0.22 * fbm2(p, sd + 2, 1.0, 2)
+    b = np.where(s2 > 0.9, b * 1.3, b)  # pebbles
+    b *= 1.0 - 0.35 * smoothstep(0.2, 0.45, fbm2(p, sd + 3, 3.5, 3))  # moist patches
+    b *= 1.0 - 0.4 * ridges(p, sd + 4, 4.0, 0.04)  # drying cracks
+    rgb = rgb * b[:, None]
+    return _jitter(p, rgb, sd + 11, 10.0)
+
+
+_DETAIL = {
+    "grass": _grass,
+    "asphalt": _asphalt,
+    "concrete": _concrete,
+    "gravel": _gravel,
+    "dirt": _dirt,
+}
+"""Per-material fine detail: (points (N, 2), base RGB (N, 3), seed) -> RGB (N, 3)."""
