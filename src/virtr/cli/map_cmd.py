@@ -67,14 +67,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _geo_origin(site: Path) -> tuple[float, float, float] | None:
-    path = site / "site.json"
-    if not path.is_file():
-        return None
-    try:
-        g = json.loads(path.read_text())["geo_origin"]
-        return float(g["lat_deg"]), float(g["lon_deg"]), float(g["alt_m"])
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
-        raise DataError(f"{path} has no valid geo_origin ({exc}); fix or recreate it") from None
+    """The site's geo origin, or None for a site without site.json."""
+    from virtr.teach.waypoints import site_geo_origin
+
+    return site_geo_origin(site) if (site / "site.json").is_file() else None
 
 
 def run_map(args: argparse.Namespace) -> int:
