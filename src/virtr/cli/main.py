@@ -15,8 +15,11 @@ def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with one subcommand per pipeline stage."""
     from virtr.cli import (
         demo_cmd,
+        evaluate_cmd,
         map_cmd,
         reconstruct_cmd,
+        repeat_cmd,
+        replay_cmd,
         sim_cmd,
         survey_cmd,
         teach_cmd,
@@ -40,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     reconstruct_cmd.register(sub)
     teach_cmd.register(sub)
     map_cmd.register(sub)
+    repeat_cmd.register(sub)
+    replay_cmd.register(sub)
+    evaluate_cmd.register(sub)
     demo_cmd.register(sub)
     return parser
 

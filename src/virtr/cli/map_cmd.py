@@ -66,30 +66,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     ex.set_defaults(func=run_route_export)
 
 
-def _geo_origin(site: Path) -> tuple[float, float, float] | None:
-    """The site's geo origin, or None for a site without site.json."""
-    from virtr.teach.waypoints import site_geo_origin
-
-    return site_geo_origin(site) if (site / "site.json").is_file() else None
-
-
 def run_map(args: argparse.Namespace) -> int:
     """Teach path + recon cloud -> graph.sqlite + summary.json."""
-    from virtr.graph import AssociationConfig, build_teach_map
+    from virtr.graph import AssociationConfig
     from virtr.graph.routes import route_graph_path
-    from virtr.io.ply import read_cloud_ply
-    from virtr.teach.pathfile import read_teach_path
+    from virtr.teach.route_map import build_route_map
 
     site: Path = args.site
-    path_file = site / "routes" / args.route / "teach_path.csv"
-    if not path_file.is_file():
-        raise DataError(f"{path_file} does not exist; teach the route first with `virtr teach`")
-    teach = read_teach_path(path_file)
-    recon_json = site / "recon" / "recon.json"
-    if not recon_json.is_file():
-        raise DataError(f"{site / 'recon'} holds no reconstruction; run `virtr reconstruct`")
-    cloud_sha = json.loads(recon_json.read_text()).get("sha256", {}).get("cloud.ply")
-    points, _normals, _colors = read_cloud_ply(site / "recon" / "cloud.ply")
     cfg = AssociationConfig(
         vertex_spacing_m=args.vertex_spacing,
         vertex_angle_deg=args.vertex_angle,
@@ -101,17 +84,7 @@ def run_map(args: argparse.Namespace) -> int:
         voxel_size_m=args.voxel,
         allow_empty_submaps=args.allow_empty,
     )
-    origin = _geo_origin(site)
-    report = build_teach_map(
-        teach,
-        points,
-        route_graph_path(site, args.route),
-        cfg,
-        cloud_sha256=cloud_sha,
-        site=site.name,
-        route=args.route,
-        metadata={"geo_origin": origin} if origin else None,
-    )
+    report = build_route_map(site, args.route, cfg)
     figures: dict[str, Any] = report.to_dict()
     write_summary(route_graph_path(site, args.route).parent, "map", figures, cfg)
     print(report.summary())
@@ -156,7 +129,9 @@ def run_route_export(args: argparse.Namespace) -> int:
     db = route_graph_path(args.site, args.route)
     if not db.is_file():
         raise DataError(f"route {args.route!r} has no map yet; run `virtr map` first")
-    origin = _geo_origin(args.site)
+    from virtr.io.site import site_geo_origin_or_none
+
+    origin = site_geo_origin_or_none(args.site)
     args.out.mkdir(parents=True, exist_ok=True)
     counts = export_mcap(db, args.out / "teach_map", geo_origin=origin)
     figures: dict[str, Any] = {"mcap": str(args.out / "teach_map"), "messages": counts}

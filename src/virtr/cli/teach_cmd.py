@@ -23,8 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--site", type=Path, required=True, help="site folder with SITE/recon")
-    p.add_argument("--route", required=True, help="route name (folder under SITE/routes)")
+    # Not required at the parser level so that ``virtr teach drive ...`` (below) parses;
+    # run_teach checks them.
+    p.add_argument("--site", type=Path, default=None, help="site folder with SITE/recon (required)")
+    p.add_argument("--route", default=None, help="route name (folder under SITE/routes) (required)")
     p.add_argument(
         "--waypoints",
         type=Path,
@@ -57,15 +59,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the pilot's imprecision")
     p.add_argument(
+        "--lidar",
+        action="store_true",
+        help="LT&R teach (the baseline): drive the route in the twin's ground-truth world with "
+        "the LiDAR on and build the teach map from the robot's LiDAR odometry (no "
+        "reconstruction needed); writes teach_path.csv, lidar_map.ply and graph.sqlite",
+    )
+    p.add_argument(
+        "--lidar-preset", default="os1-128", help="LiDAR model for --lidar (virtr sim drive --help)"
+    )
+    p.add_argument(
         "--force",
         action="store_true",
         help="save even if the traversability check fails (problems become warnings)",
     )
-    p.set_defaults(func=run_teach)
+    p.set_defaults(func=run_teach, _teach_parser=p)
+    from virtr.cli import teach_drive_cmd
+
+    modes = p.add_subparsers(dest="teach_mode", metavar="MODE", required=False,
+                             title="interactive mode (optional)")  # fmt: skip
+    teach_drive_cmd.register(modes, name="drive")
 
 
 def run_teach(args: argparse.Namespace) -> int:
     """Parse -> PilotConfig -> teach_route -> SITE/routes/ROUTE/summary.json."""
+    missing = [f"--{n}" for n in ("site", "route") if getattr(args, n) is None]
+    if missing:
+        args._teach_parser.error(f"the following arguments are required: {', '.join(missing)}")
     from virtr.teach.pilot import PilotConfig, teach_route
 
     cfg = PilotConfig(
@@ -75,6 +95,8 @@ def run_teach(args: argparse.Namespace) -> int:
         marker_offset_m=args.marker_offset,
         seed=args.seed,
     )
+    if args.lidar:
+        return _run_lidar_teach(args, cfg)
     result = teach_route(
         args.site,
         args.route,
@@ -92,5 +114,23 @@ def run_teach(args: argparse.Namespace) -> int:
         f"taught route '{args.route}': {f['length_m']:.1f} m in {f['duration_s']:.0f} s, "
         f"{f['num_poses']} poses at 20 Hz, cross-track to the plan "
         f"{f['cross_track_planned_rmse_m'] * 100:.1f} cm RMS -> {result.route_dir}"
+    )
+    return 0
+
+
+def _run_lidar_teach(args: argparse.Namespace, pilot: object) -> int:
+    from virtr.teach.lidar_teach import LidarTeachConfig, teach_route_lidar
+
+    cfg = LidarTeachConfig(pilot=pilot, lidar_preset=args.lidar_preset)  # type: ignore[arg-type]
+    result = teach_route_lidar(
+        args.site, args.route, waypoints=args.waypoints, config=cfg, latlon=args.latlon
+    )
+    write_summary(result.route_dir, "teach", result.figures, cfg)
+    f = result.figures
+    tm = f["teach_map"]
+    print(
+        f"LT&R-taught route '{args.route}': {f['length_m']:.1f} m, {f['num_scans']} scans, "
+        f"odometry drift {f['odometry_drift_final_m'] * 100:.1f} cm at the end; teach map "
+        f"{tm['num_vertices']} vertices, {tm['num_submaps']} submaps -> {result.route_dir}"
     )
     return 0

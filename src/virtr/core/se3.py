@@ -237,6 +237,14 @@ def interpolate_trajectory(
     return from_rt(R, t)
 
 
+def rotation_angle(R: np.ndarray) -> np.ndarray | float:
+    """Angle of rotation (radians, 0..pi) of (3, 3) or (N, 3, 3) rotation matrices."""
+    R = np.asarray(R, dtype=np.float64)
+    c = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
+    ang = np.arccos(np.clip(c, -1.0, 1.0))
+    return float(ang) if ang.ndim == 0 else ang
+
+
 def pose_from_xyz_yaw(x_m: float, y_m: float, z_m: float, yaw_rad: float) -> np.ndarray:
     """A (4, 4) pose at (x, y, z) metres with heading ``yaw_rad`` about +z (REP-103)."""
     c, s = np.cos(yaw_rad), np.sin(yaw_rad)

@@ -27,6 +27,7 @@ import numpy as np
 
 from virtr.core.errors import DataError, InputError
 from virtr.core.geo import geodetic_to_enu
+from virtr.io.site import site_geo_origin
 
 if TYPE_CHECKING:
     from virtr.reconstruct.import_backend import ImportSource
@@ -102,30 +103,6 @@ def translation(offset_m: Any) -> np.ndarray:
     S = np.eye(4)
     S[:3, 3] = np.asarray(offset_m, dtype=np.float64).reshape(3)
     return S
-
-
-def site_geo_origin(site_dir: str | os.PathLike[str]) -> tuple[float, float, float]:
-    """(lat_deg, lon_deg, alt_m) of SITE/site.json's geo origin.
-
-    Raises:
-        DataError: no site.json or no geo_origin in it.
-    """
-    path = Path(site_dir) / "site.json"
-    hint = (
-        "a georeferenced input needs the site's geo origin: create the site first "
-        "(virtr world ... / virtr sfm ...) or write site.json with "
-        '{"geo_origin": {"lat_deg": .., "lon_deg": .., "alt_m": ..}}'
-    )
-    try:
-        g = json.loads(path.read_text())["geo_origin"]
-        origin = (float(g["lat_deg"]), float(g["lon_deg"]), float(g["alt_m"]))
-    except FileNotFoundError:
-        raise DataError(f"{path} does not exist; {hint}") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise DataError(
-            f"cannot read the geo origin from {path} ({type(exc).__name__}: {exc}); {hint}"
-        ) from None
-    return origin
 
 
 def check_similarity(S: np.ndarray, where: str) -> np.ndarray:

@@ -15,7 +15,7 @@ import numpy as np
 
 from virtr.core import path as P
 from virtr.core import se3
-from virtr.core.errors import InputError, SimulationError
+from virtr.core.errors import InputError
 from virtr.sim.follower import FollowerConfig, PurePursuit
 from virtr.world.model import World
 
@@ -121,73 +121,49 @@ def drive_route(
     (base_link -> os_sensor). It is written atomically: on error no bag is left behind.
     """
     from virtr.io.rosbag import BagWriter
-    from virtr.sensors.lidar import LidarModel
-    from virtr.sensors.lidar_config import lidar_preset
-    from virtr.sim.physics import WarthogSim
+    from virtr.sim.twin import TwinRobot
 
     cfg = config or DriveConfig()
     check_route_in_world(world, route_xy_m)
     if cfg.control_rate_hz <= 0:
         raise InputError("control_rate_hz must be > 0")
-    if cfg.lidar_every < 1:
-        raise InputError(f"lidar_every must be >= 1, got {cfg.lidar_every}")
-    rng = np.random.default_rng(cfg.seed)
     follower = PurePursuit(route_xy_m, cfg.follower)
-    sim = WarthogSim(world.heightfield, seed=cfg.seed)
-    heading0 = float(P.headings_rad(follower.route_xy_m[:20])[0])
-    sim.reset(float(follower.route_xy_m[0, 0]), float(follower.route_xy_m[0, 1]), heading0)
-    T_base_lidar = sim.params.T_base_lidar
-    lidar = LidarModel(world, lidar_preset(cfg.lidar_preset)) if cfg.record_lidar else None
-    sweep_s = lidar.config.period_s * cfg.lidar_every if lidar is not None else np.inf
+    lidar = cfg.lidar_preset if cfg.record_lidar else None
+    robot = TwinRobot(world, lidar, lidar_every=cfg.lidar_every, seed=cfg.seed)
+    robot.reset_on_route(follower.route_xy_m)
+    T_base_lidar = robot.T_base_lidar
     dt = 1.0 / cfg.control_rate_hz
     max_t = cfg.max_duration_s or (follower.length_m / 0.3 + 60.0)
     max_d = cfg.max_distance_m if cfg.max_distance_m is not None else np.inf
 
-    stamps: list[float] = []
+    stamps: list[int] = []
     poses: list[np.ndarray] = []
     cmds: list[tuple[float, float]] = []
     contacts: list[int] = []
     points_per_scan: list[int] = []
-    t0 = sim.time_s
-    next_sweep = t0
     start = time.perf_counter()
-
-    def trajectory(query_s: np.ndarray) -> np.ndarray:
-        T_map_base = se3.interpolate_trajectory(np.array(stamps), np.stack(poses), query_s)
-        return T_map_base @ T_base_lidar
-
     with BagWriter(bag_path, storage=cfg.storage) as bag:
         bag.write_tf(0, [("base_link", LIDAR_FRAME, T_base_lidar)], static=True)
         while True:
-            t = sim.time_s
-            T = sim.T_map_base
-            if not np.all(np.isfinite(T)):
-                raise SimulationError(f"physics diverged at t = {t - t0:.2f} s")
-            stamp_ns = int(round((t - t0) * 1e9))
-            stamps.append(t)
+            T, stamp_ns = robot.T_map_base, robot.stamp_ns
+            stamps.append(stamp_ns)
             poses.append(T)
-            contacts.append(sim.wheels_in_contact())
+            contacts.append(robot.sim.wheels_in_contact())
             v, w = follower.command(T[0, 3], T[1, 3], float(se3.yaw_of(T)))
             cmds.append((v, w))
-            v_lin, w_yaw = sim.body_twist
+            v_lin, w_yaw = robot.sim.body_twist
             bag.write_odometry(
                 ODOM_TOPIC, stamp_ns, "map", "base_link", T, [v_lin, 0, 0, 0, 0, w_yaw]
             )
             bag.write_tf(stamp_ns, [("map", "base_link", T)])
-            # A sweep that started at next_sweep is complete once the poses cover it.
-            while lidar is not None and t >= next_sweep + lidar.config.period_s:
-                sweep_ns = int(round((next_sweep - t0) * 1e9))
-                scan = lidar.scan(trajectory, next_sweep, sweep_ns, rng)
+            if follower.done or robot.time_s >= max_t or follower.progress_m >= max_d:
+                break
+            for scan in robot.step(v, w, dt):
                 bag.write_scan(SCAN_TOPIC, LIDAR_FRAME, scan)
                 points_per_scan.append(scan.num_points)
-                next_sweep += sweep_s
-            driven = follower.progress_m
-            if follower.done or t - t0 >= max_t or driven >= max_d:
-                break
-            sim.step(v, w, dt)
     wall = time.perf_counter() - start
     return DriveResult(
-        stamps_ns=np.round((np.array(stamps) - t0) * 1e9).astype(np.int64),
+        stamps_ns=np.array(stamps, dtype=np.int64),
         T_map_base=np.stack(poses),
         commands=np.array(cmds),
         wheels_in_contact=np.array(contacts),

@@ -25,26 +25,12 @@ from typing import Any
 import numpy as np
 
 from virtr.core.errors import DataError, InputError
+from virtr.io.site import site_geo_origin
 
 _ENU_NAMES = {"enu", "site-enu", "virtr:enu", "map"}
 _WGS84_NAMES = {"crs84", "urn:ogc:def:crs:ogc:1.3:crs84", "epsg:4326", "urn:ogc:def:crs:epsg::4326"}
 _XY = [("x", "y"), ("x_m", "y_m"), ("east", "north"), ("e", "n")]
 _LL = [("lat", "lon"), ("lat_deg", "lon_deg"), ("latitude", "longitude")]
-
-
-def site_geo_origin(site_dir: str | os.PathLike[str]) -> tuple[float, float, float]:
-    """(lat_deg, lon_deg, alt_m) of ``SITE/site.json``'s geo origin."""
-    p = Path(site_dir) / "site.json"
-    try:
-        g = json.loads(p.read_text())["geo_origin"]
-        return float(g["lat_deg"]), float(g["lon_deg"]), float(g.get("alt_m", 0.0))
-    except FileNotFoundError:
-        raise DataError(
-            f"{p} is missing: WGS84 points need the site's geo origin; create the site with "
-            "`virtr world` or `virtr reconstruct`, or give ENU coordinates"
-        ) from None
-    except (OSError, KeyError, TypeError, ValueError) as exc:
-        raise DataError(f"{p} has no valid geo_origin ({exc}); fix or regenerate it") from None
 
 
 def _to_enu(latlon: np.ndarray, origin: tuple[float, float, float] | None) -> np.ndarray:

@@ -1,0 +1,109 @@
+"""``virtr repeat``: repeat a taught route in the twin, closed loop, N times."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from virtr.cli.common import non_negative_float, positive_float, write_summary
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``repeat`` to the top-level parser."""
+    p = sub.add_parser(
+        "repeat",
+        help="repeat a taught route in the twin: LiDAR localization against its submaps + MPC",
+        description=(
+            "Closed-loop repeat in the digital twin: the MuJoCo Warthog and the LiDAR model run "
+            "in the site's ground-truth world on a repeat day (moved cars, pedestrians), while "
+            "the robot localizes every scan against the route's teach map (virtual or LT&R) and "
+            "an MPC keeps it on the taught path; a safety supervisor stops it when localization "
+            "is lost, the path is left or the solver fails. Each repeat is a run folder "
+            "SITE/runs/ROUTE/RUN-ID (log.npz, config.json, summary.json) and is appended to the "
+            "route's pose graph."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--site", type=Path, required=True, help="site folder with SITE/truth")
+    p.add_argument(
+        "--route", required=True, help="route name (with SITE/routes/ROUTE/graph.sqlite)"
+    )
+    p.add_argument("--repeats", type=int, default=1, help="number of repeats (seeds seed..)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first repeat")
+    p.add_argument(
+        "--repeat-day",
+        default=None,
+        help="a saved repeat-day world (virtr world --repeat-day NAME); default: changes below",
+    )
+    p.add_argument(
+        "--cars-moved", type=non_negative_float, default=0.2, help="share of parked cars moved"
+    )
+    p.add_argument("--pedestrians", type=int, default=3, help="people walking beside the route")
+    p.add_argument("--no-changes", action="store_true", help="repeat in the teach-day world")
+    p.add_argument("--lidar", default="os1-128", help="LiDAR model preset")
+    p.add_argument("--cruise", type=positive_float, default=1.0, help="cruise speed, m/s")
+    p.add_argument(
+        "--max-duration", type=positive_float, default=None, help="simulated time limit, s"
+    )
+    p.add_argument(
+        "--engine",
+        choices=("point_to_plane", "gicp", "vgicp"),
+        default="point_to_plane",
+        help="registration engine of odometry and localization",
+    )
+    p.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
+    p.set_defaults(func=run_repeat_cmd)
+
+
+def run_repeat_cmd(args: argparse.Namespace) -> int:
+    """Parse -> RepeatConfig -> run_repeat x N -> summaries."""
+    from virtr.core.config import replace_checked
+    from virtr.core.errors import InputError
+    from virtr.repeat.loop import RepeatConfig, run_repeat
+    from virtr.world.changes import RepeatDayConfig
+
+    if args.repeats < 1:
+        raise InputError(f"--repeats must be >= 1, got {args.repeats}")
+    base = RepeatConfig()
+    est = base.estimator
+    est = replace_checked(
+        est,
+        odometry=replace_checked(
+            est.odometry,
+            registration=replace_checked(est.odometry.registration, engine=args.engine),
+        ),
+        chain=replace_checked(
+            est.chain, registration=replace_checked(est.chain.registration, engine=args.engine)
+        ),
+    )
+    changes = RepeatDayConfig(
+        cars_moved_fraction=0.0 if args.no_changes else args.cars_moved,
+        pedestrians=0 if args.no_changes else args.pedestrians,
+    )
+    rows = []
+    for k in range(args.repeats):
+        cfg = replace_checked(
+            base,
+            lidar_preset=args.lidar,
+            repeat_day=args.repeat_day,
+            changes=changes,
+            seed=args.seed + k,
+            max_duration_s=args.max_duration,
+            append_to_graph=not args.no_graph,
+            estimator=est,
+            speed=replace_checked(base.speed, cruise_speed_mps=args.cruise),
+        )
+        res = run_repeat(args.site, args.route, cfg)
+        s = res.summary
+        true = s.get("true_lateral_rmse_m")
+        state = "completed" if res.completed else "NOT completed: " + s["stop_reason"]
+        print(
+            f"{res.run_id}: {state}"
+            f"; {s['duration_s']:.0f} s, localized {s['localized_fraction'] * 100:.0f} %, "
+            f"lateral RMSE est {s['estimated_lateral_rmse_m'] * 100:.1f} cm"
+            + (f", true {true * 100:.1f} cm" if true is not None else "")
+            + f", {s['real_time_factor']:.1f}x real time -> {res.run_dir}"
+        )
+        rows.append({"run_id": res.run_id, **s})
+    write_summary(args.site / "runs" / args.route, "repeat", {"runs": rows})
+    return 0 if all(r["completed"] for r in rows) else 2

@@ -1,0 +1,114 @@
+"""``virtr replay``: teach and repeat on recorded real scans (a scan folder or a ROS 2 bag)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from virtr.cli.common import positive_float, write_summary
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``replay`` to the top-level parser."""
+    p = sub.add_parser(
+        "replay",
+        help="run odometry + localization on recorded scans: map from part, localize the rest",
+        description=(
+            "Teach and repeat on real data: every Nth scan teaches (LiDAR odometry -> map -> "
+            "teach map with submaps), the other scans are localized against that map with the "
+            "same estimator the robot runs. With reference poses the estimates are compared "
+            "with them (median / 95th percentile). Writes OUT/graph.sqlite, OUT/teach_map.ply, "
+            "OUT/repeat_estimates.tum and OUT/summary.json."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--scans", type=Path, required=True, help="folder of PCD/PLY/LAS scans, or a ROS 2 bag"
+    )
+    p.add_argument("--topic", default="/ouster/points", help="PointCloud2 topic in a bag")
+    p.add_argument(
+        "--poses",
+        type=Path,
+        default=None,
+        help="reference poses of the scans: 4-rows-per-pose CSV (BALM/HBA) or TUM (.tum/.txt)",
+    )
+    p.add_argument("--rate", type=positive_float, default=10.0, help="scan rate without stamps, Hz")
+    p.add_argument("--teach-every", type=int, default=2, help="every Nth scan teaches")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run_replay_cmd)
+
+
+def _reference(path: Path, n: int) -> tuple:
+    import numpy as np
+
+    from virtr.core.errors import DataError
+    from virtr.io.scan_sequence import read_pose_blocks
+
+    if path.suffix.lower() in (".tum", ".txt"):
+        from virtr.teach.pathfile import read_tum
+
+        tp = read_tum(path)
+        stamps, T = tp.stamps_ns, tp.T_map_base
+    else:
+        stamps, T = read_pose_blocks(path)
+    if len(T) < n:
+        raise DataError(f"{path} has {len(T)} poses for {n} scans")
+    return np.asarray(stamps), np.asarray(T)
+
+
+def _select(stamps, T, scan_names: list[str]):  # noqa: ANN202
+    """Poses for the scans: by the number in each file name when it indexes the pose list."""
+    import re
+
+    import numpy as np
+
+    nums = [re.findall(r"\d+", s) for s in scan_names]
+    if all(nums) and len(T) > len(scan_names):
+        idx = np.array([int(x[-1]) for x in nums])
+        if idx.max() < len(T):
+            return stamps[idx], T[idx]
+    return stamps[: len(scan_names)], T[: len(scan_names)]
+
+
+def run_replay_cmd(args: argparse.Namespace) -> int:
+    """Read scans (+ poses) -> replay_scans -> files + summary."""
+    from virtr.core.types import Scan, TeachPath
+    from virtr.io.scan_sequence import read_bag_scans, read_scan_folder, scan_files
+    from virtr.repeat.replay import ReplayConfig, replay_scans
+    from virtr.teach.pathfile import write_tum
+
+    src: Path = args.scans
+    ref = None
+    is_bag = src.is_file() or (src / "metadata.yaml").is_file()
+    if not is_bag:
+        names = [p.name for p in scan_files(src)]
+        stamps = None
+        if args.poses is not None:
+            stamps, ref = _select(*_reference(args.poses, len(names)), names)
+        scans: list[Scan] = read_scan_folder(src, stamps, args.rate)
+    else:
+        scans = read_bag_scans(src, args.topic)
+        if args.poses is not None:
+            ref = _reference(args.poses, len(scans))[1][: len(scans)]
+    res = replay_scans(
+        scans,
+        args.out,
+        reference_T_world_base=ref,
+        config=ReplayConfig(teach_every=args.teach_every),
+    )
+    write_tum(
+        args.out / "repeat_estimates.tum", TeachPath(res.repeat_stamps_ns, res.T_map_base_repeat)
+    )
+    write_summary(args.out, "replay", res.figures)
+    f = res.figures
+    msg = (
+        f"replay: {f['teach_scans']} teach scans ({f['teach_length_m']:.1f} m), "
+        f"{f['repeat_scans']} localized, {f['localized_fraction'] * 100:.0f} % accepted"
+    )
+    if "translation_error_m_median" in f:
+        msg += (
+            f"; error vs reference: median {f['translation_error_m_median'] * 100:.1f} cm, "
+            f"p95 {f['translation_error_m_p95'] * 100:.1f} cm"
+        )
+    print(msg + f" -> {args.out}")
+    return 0

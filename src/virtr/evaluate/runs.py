@@ -1,0 +1,209 @@
+"""Evaluate a route's repeats from its run folders (the I/O around the pure metric core).
+
+For every run in ``SITE/runs/<route>/``:
+
+- T&R-estimated lateral error: the robot's own estimates ``T_map_base_est`` against the teach
+  path, both in the teach map's frame (the paper's "T&R-estimated");
+- measured lateral error (twin only): the true poses against the teach path mapped into the
+  true world (exactly through ``SITE/truth/recon_mapping.json`` for the ``model`` backend,
+  identity for an LT&R map);
+- marker error: at each ground marking, the repeat's offset (true path, true marks) minus the
+  teach's offset (teach path, marks in the teach map's frame), pooled over repeats;
+- repeat-to-repeat deviation between consecutive runs.
+
+A run folder that is partial (no summary or log), of another route, or of another teach map
+is refused with a message naming it: tables never silently mix routes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from virtr.core.errors import DataError, InputError
+from virtr.evaluate.lateral import LateralErrorResult, lateral_error, repeat_deviation
+from virtr.evaluate.markers import MarkerErrorResult, marker_error
+
+MODALITY = {"recon": "VirT&R", "lidar": "LT&R"}
+
+
+@dataclass(frozen=True)
+class RunData:
+    """One run folder's log (teach map frame for estimates, world frame for truth)."""
+
+    run_id: str
+    summary: dict[str, Any]
+    T_map_base_est: np.ndarray
+    T_world_base_true: np.ndarray | None
+    status: np.ndarray
+
+
+@dataclass(frozen=True)
+class RouteEvaluation:
+    """All metrics of one route's repeats.
+
+    Attributes:
+        route: route name. modality: ``VirT&R`` or ``LT&R``. label: route label for tables.
+        teach_length_m: teach path length, metres.
+        runs: the runs evaluated.
+        estimated, measured: lateral-error results per run (measured empty without truth).
+        markers: marker error over all runs, or None (no markings).
+        deviations: repeat-to-repeat results of consecutive runs.
+        health: per-run localization figures (localized share, lost scans, stop reasons).
+    """
+
+    route: str
+    modality: str
+    label: str
+    teach_length_m: float
+    runs: tuple[RunData, ...]
+    estimated: tuple[LateralErrorResult, ...]
+    measured: tuple[LateralErrorResult, ...]
+    markers: MarkerErrorResult | None
+    deviations: tuple[Any, ...]
+    health: dict[str, Any]
+
+    def trust_gap_cm(self) -> float | None:
+        """Estimated minus measured pooled RMSE, cm (how far to trust the robot's estimate)."""
+        if not self.measured:
+            return None
+        return _pooled_rmse_cm(self.estimated) - _pooled_rmse_cm(self.measured)
+
+
+def _pooled_rmse_cm(results: tuple[LateralErrorResult, ...]) -> float:
+    e = np.concatenate([r.lateral_m for r in results])
+    return float(np.sqrt(np.mean(e**2)) * 100)
+
+
+def load_run(run_dir: str | os.PathLike[str], route: str) -> RunData:
+    """Read a run folder of ``route`` (DataError when partial or of another route)."""
+    d = Path(run_dir)
+    s_path, log_path = d / "summary.json", d / "log.npz"
+    if not s_path.is_file() or not log_path.is_file():
+        raise DataError(f"run {d} is partial (no summary.json or log.npz); delete it or re-run")
+    try:
+        summary = json.loads(s_path.read_text())
+        with np.load(log_path) as z:
+            est = z["T_map_base_est"]
+            true = z.get("T_world_base_true")
+            status = z["status"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise DataError(f"run {d} is unreadable ({exc}); delete it or re-run") from None
+    if summary.get("route") != route:
+        raise DataError(
+            f"run {d} belongs to route {summary.get('route')!r}, not {route!r}; move it to "
+            f"SITE/runs/{summary.get('route')}/"
+        )
+    if len(est) == 0:
+        raise DataError(f"run {d} has an empty log")
+    return RunData(d.name, summary, est, true, status)
+
+
+def _teach_path(site: Path, route: str) -> tuple[np.ndarray, str, dict]:
+    from virtr.teach.pathfile import read_teach_path, read_teach_path_meta
+
+    f = site / "routes" / route / "teach_path.csv"
+    if not f.is_file():
+        raise DataError(f"route {route!r} has no teach path at {f}; teach it first")
+    meta = read_teach_path_meta(f)
+    source = meta.get("provenance", {}).get("map_source", "recon")
+    return read_teach_path(f).T_map_base, source, meta
+
+
+def _marks(site: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    from virtr.teach.ruler import load_marks
+
+    try:
+        return load_marks(site, None)
+    except (DataError, InputError):
+        return None
+
+
+def evaluate_route(
+    site_dir: str | os.PathLike[str],
+    route: str,
+    label: str | None = None,
+    require_markers: bool = False,
+) -> RouteEvaluation:
+    """Evaluate every run of ``route`` (module docstring).
+
+    Raises:
+        DataError: no teach path, no runs, or a partial / foreign run folder.
+        InputError: ``require_markers`` and the site has no ground markings.
+    """
+    from virtr.repeat.truthframe import teach_to_truth
+    from virtr.teach.ruler import virtual_ruler
+
+    site = Path(site_dir)
+    T_teach, source, _meta = _teach_path(site, route)
+    runs_root = site / "runs" / route
+    dirs = (
+        sorted(p for p in runs_root.iterdir() if p.is_dir() and not p.name.startswith("."))
+        if runs_root.is_dir()
+        else []
+    )
+    if not dirs:
+        raise DataError(f"route {route!r} has no runs under {runs_root}; run `virtr repeat` first")
+    runs = tuple(load_run(d, route) for d in dirs)
+    sources = {r.summary.get("map_source", source) for r in runs}
+    if sources != {source}:
+        raise DataError(
+            f"runs of {route!r} were made with teach maps {sorted(sources)}, the "
+            f"route's teach path is {source!r}: re-run them on this map"
+        )
+    label = label or route
+    est = tuple(lateral_error(T_teach, r.T_map_base_est, route=label, name=r.run_id) for r in runs)
+    truth = teach_to_truth(site, source)
+    teach_true_xy = truth.points(T_teach[:, :3, 3])[:, :2]
+    meas = tuple(
+        lateral_error(teach_true_xy, r.T_world_base_true, route=label, name=r.run_id)
+        for r in runs
+        if r.T_world_base_true is not None
+    )
+    marks = _marks(site)
+    if marks is None and require_markers:
+        raise InputError(f"site {site} has no ground markings; marker evaluation needs them")
+    mk = None
+    if marks is not None and meas:
+        ids, xy_true = marks
+        xyz = np.column_stack([xy_true, np.zeros(len(xy_true))])
+        xy_teach = xyz[:, :2] if truth.mapping is None else truth.mapping.truth_to_recon(xyz)[:, :2]  # type: ignore[attr-defined]
+        stamps = np.arange(len(T_teach), dtype=np.int64)
+        teach_r = virtual_ruler(T_teach[:, :2, 3], stamps, ids, xy_teach)
+        keep = ~teach_r.beyond_end
+        offs = []
+        for r in runs:
+            if r.T_world_base_true is None:
+                continue
+            xy = r.T_world_base_true[:, :2, 3]
+            rr = virtual_ruler(xy, np.arange(len(xy), dtype=np.int64), ids, xy_true)
+            offs.append(np.where(rr.beyond_end, np.nan, rr.offset_m)[keep])
+        if keep.any() and offs:
+            mk = marker_error(
+                teach_r.offset_m[keep],
+                np.array(offs),
+                ids[keep],
+                [r.run_id for r in runs if r.T_world_base_true is not None],
+                route=label,
+            )
+    base = meas if meas else est
+    devs = tuple(repeat_deviation(a, b) for a, b in zip(base[:-1], base[1:], strict=True))
+    health = {
+        r.run_id: {
+            "completed": bool(r.summary.get("completed")),
+            "stop_reason": r.summary.get("stop_reason", ""),
+            "localized_fraction": float(np.mean(r.status == 0)),
+            "lost_scans": int(np.sum(r.status == 2)),
+            "dead_reckoning_scans": int(np.sum(r.status == 1)),
+        }
+        for r in runs
+    }
+    length = float(np.linalg.norm(np.diff(T_teach[:, :2, 3], axis=0), axis=1).sum())
+    return RouteEvaluation(
+        route, MODALITY.get(source, source), label, length, runs, est, meas, mk, devs, health
+    )

@@ -1,0 +1,258 @@
+"""The localization chain: where the robot is relative to the teach path, scan by scan.
+
+The robot's pose is kept relative to a *trunk* vertex of the teach path, ``T_trunk_base``.
+Per scan the recipe is:
+
+1. predict: compose the odometry increment since the last scan, ``T_trunk_base @ dT_odom``;
+2. trunk search: among the teach vertices 10 behind to 5 ahead of the trunk, take the one
+   nearest the predicted pose (re-expressing the prior in its frame);
+3. localize: register the scan's preprocessed cloud (base_link) to the submap of the trunk's
+   submap vertex, starting from the prior;
+4. accept or not: matched ratio, conditioning and the change from the prior
+   (:class:`~virtr.localize.health.HealthMonitor`); an accepted registration replaces the
+   prior, otherwise the prior stands (dead reckoning) until the limits make the robot lost.
+
+Only the teach map (vertices, submaps) and the live scans come in: no truth.
+
+Example:
+    >>> import numpy as np
+    >>> from virtr.core.types import Submap
+    >>> g = np.mgrid[-10:10:0.5, -10:10:0.5].reshape(2, -1).T
+    >>> pts = np.column_stack([g, np.zeros(len(g))])  # flat ground only: degenerate
+    >>> walls = np.concatenate([[[x, 8.0, z], [8.0, x, z]] for x in np.arange(-8, 8, 0.25)
+    ...                         for z in np.arange(0.0, 3.0, 0.25)])
+    >>> pts = np.concatenate([pts, walls, walls * [-1, -1, 1]]).astype(np.float32)
+    >>> verts = TeachVertices.straight(np.eye(4)[None], submap_index=np.zeros(1, int))
+    >>> sub = Submap(0, np.eye(4), pts, np.zeros_like(pts), 0.5)
+    >>> chain = LocalizationChain(verts, lambda vid: sub)
+    >>> chain.initialize(0, np.eye(4))
+    >>> from virtr.localize.preprocess import Cloud
+    >>> est = chain.update(0, np.eye(4), Cloud.from_points(pts[::3].astype(float)))
+    >>> est.state, bool(np.abs(est.T_map_base[:3, 3]).max() < 1e-3)
+    ('localized', True)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from virtr.core import se3
+from virtr.core.errors import InputError
+from virtr.core.types import Submap
+from virtr.localize.health import DEAD_RECKONING, LOST, HealthConfig, HealthMonitor
+from virtr.localize.registration import RegistrationConfig, make_target, register
+
+SubmapSource = Callable[[int], Submap]
+"""Returns the submap stored at a submap vertex id (points and normals in its frame)."""
+
+
+@dataclass(frozen=True)
+class TeachVertices:
+    """The teach path as the localizer sees it (from a route's pose graph).
+
+    Attributes:
+        ids: (N,) int64 vertex ids in path order.
+        T_map_vertex: (N, 4, 4) vertex poses in the teach map's frame.
+        submap_ids: (N,) int64 id of each vertex's submap vertex.
+        T_submap_vertex: (N, 4, 4) pose of each vertex in its submap vertex's frame.
+        arc_length_m: (N,) distance along the teach path, metres.
+    """
+
+    ids: np.ndarray
+    T_map_vertex: np.ndarray
+    submap_ids: np.ndarray
+    T_submap_vertex: np.ndarray
+    arc_length_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        if n < 1 or np.shape(self.T_map_vertex) != (n, 4, 4):
+            raise InputError(f"TeachVertices needs N >= 1 ids and (N, 4, 4) poses, got {n}")
+        if len(self.submap_ids) != n or np.shape(self.T_submap_vertex) != (n, 4, 4):
+            raise InputError("TeachVertices: one submap id and link pose per vertex")
+
+    @classmethod
+    def straight(cls, T_map_vertex: np.ndarray, submap_index: np.ndarray) -> TeachVertices:
+        """Vertices 0..N-1 whose submap vertex is ``T_map_vertex[submap_index[k]]``."""
+        T = np.asarray(T_map_vertex, dtype=np.float64)
+        si = np.asarray(submap_index, dtype=np.int64)
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1))])
+        return cls(np.arange(len(T)), T, si, se3.relative(T[si], T), s)
+
+
+@dataclass(frozen=True)
+class ChainConfig:
+    """The localization chain's options (defaults: the published LT&R values)."""
+
+    search_ahead: int = 5
+    """Trunk search looks this many vertices ahead of the current trunk."""
+    search_back: int = 10
+    """... and this many behind it."""
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+    """Registration of the live scan to the trunk's submap."""
+    health: HealthConfig = field(default_factory=HealthConfig)
+    """Acceptance thresholds and dead-reckoning limits."""
+    target_cache: int = 4
+    """Submap registration targets (KD-trees) kept in memory."""
+
+
+@dataclass(frozen=True)
+class ChainEstimate:
+    """The chain's estimate after one scan (teach-map frame; nothing here is truth).
+
+    Attributes:
+        stamp_ns: scan time, ns.
+        trunk_index: index of the trunk vertex in :class:`TeachVertices` order.
+        trunk_id: its vertex id.
+        T_trunk_base: (4, 4) robot pose in the trunk vertex's frame.
+        T_map_base: (4, 4) robot pose in the teach map's frame.
+        state: ``localized`` | ``dead_reckoning`` | ``lost``.
+        accepted: this scan's localization was accepted.
+        reason: why it was not (empty when accepted).
+        matched_ratio: share of scan points matched to the submap (nan: not registered).
+        min_eigenvalue: smallest Hessian eigenvalue per matched point (nan: not registered).
+        since_localized_s: time since the last accepted localization, s.
+        localize_s: computer time of the localization step, s.
+    """
+
+    stamp_ns: int
+    trunk_index: int
+    trunk_id: int
+    T_trunk_base: np.ndarray
+    T_map_base: np.ndarray
+    state: str
+    accepted: bool
+    reason: str
+    matched_ratio: float
+    min_eigenvalue: float
+    since_localized_s: float
+    localize_s: float
+
+
+class LocalizationChain:
+    """Keeps ``T_trunk_base`` along the teach path (module recipe).
+
+    Args:
+        vertices: the teach vertices.
+        submaps: returns the submap of a submap vertex id.
+        config: search window, registration and health options.
+    """
+
+    def __init__(
+        self, vertices: TeachVertices, submaps: SubmapSource, config: ChainConfig | None = None
+    ) -> None:
+        self.vertices = vertices
+        self._submaps = submaps
+        self.config = config or ChainConfig()
+        self.health = HealthMonitor(self.config.health)
+        self._targets: OrderedDict[int, object] = OrderedDict()
+        self._xyz = np.ascontiguousarray(vertices.T_map_vertex[:, :3, 3])
+        self._trunk = -1
+        self._T_trunk_base = np.eye(4)
+        self._T_odom_prev: np.ndarray | None = None
+        self._odom_dist_m = 0.0
+
+    def initialize(self, trunk_index: int, T_trunk_base: np.ndarray) -> None:
+        """Start at a vertex with a pose hint (e.g. identity: the robot is at the route start)."""
+        if not 0 <= trunk_index < len(self.vertices.ids):
+            raise InputError(f"trunk_index {trunk_index} outside 0..{len(self.vertices.ids) - 1}")
+        self._trunk = int(trunk_index)
+        self._T_trunk_base = se3.validate_pose(T_trunk_base, "T_trunk_base").copy()
+        self._T_odom_prev = None
+
+    @property
+    def T_map_base(self) -> np.ndarray:
+        """(4, 4) current estimate in the teach map frame."""
+        return self.vertices.T_map_vertex[self._trunk] @ self._T_trunk_base
+
+    def _target(self, submap_id: int) -> object:
+        tgt = self._targets.get(submap_id)
+        if tgt is None:
+            sm = self._submaps(int(submap_id))
+            normals = sm.normals_vertex if np.any(sm.normals_vertex) else None
+            tgt = make_target(np.asarray(sm.points_vertex_m, np.float64), normals)
+            self._targets[submap_id] = tgt
+            while len(self._targets) > self.config.target_cache:
+                self._targets.popitem(last=False)
+        else:
+            self._targets.move_to_end(submap_id)
+        return tgt
+
+    def _search_trunk(self, T_map_prior: np.ndarray) -> int:
+        c = self.config
+        lo = max(0, self._trunk - c.search_back)
+        hi = min(len(self._xyz), self._trunk + c.search_ahead + 1)
+        d = np.linalg.norm(self._xyz[lo:hi] - T_map_prior[:3, 3], axis=1)
+        return lo + int(np.argmin(d))
+
+    def update(self, stamp_ns: int, T_odom_base: np.ndarray, cloud: object | None) -> ChainEstimate:
+        """One scan: odometry pose ``T_odom_base`` (4, 4) and its cloud in base_link (or None).
+
+        Pass ``cloud=None`` when the scan was unusable (odometry not ok): the chain then
+        dead-reckons on the odometry's prediction.
+        """
+        if self._trunk < 0:
+            raise InputError("LocalizationChain.update before initialize()")
+        t0 = time.perf_counter()
+        V = self.vertices
+        # 1. predict with the odometry increment
+        if self._T_odom_prev is not None:
+            step = se3.relative(self._T_odom_prev, T_odom_base)
+            self._odom_dist_m += float(np.linalg.norm(step[:3, 3]))
+            self._T_trunk_base = self._T_trunk_base @ step
+        self._T_odom_prev = np.array(T_odom_base, dtype=np.float64)
+        # 2. trunk search around the prior
+        T_map_prior = V.T_map_vertex[self._trunk] @ self._T_trunk_base
+        self._trunk = self._search_trunk(T_map_prior)
+        T_trunk_prior = se3.relative(V.T_map_vertex[self._trunk], T_map_prior)
+        # 3. localize against the trunk's submap
+        ratio = eig = math.nan
+        reason = "no usable scan (dead reckoning on odometry)"
+        accepted = False
+        if cloud is not None:
+            T_sv_trunk = V.T_submap_vertex[self._trunk]
+            T_sv_prior = T_sv_trunk @ T_trunk_prior
+            res = register(
+                cloud,
+                self._target(int(V.submap_ids[self._trunk])),
+                T_sv_prior,
+                self.config.registration,
+            )
+            ratio = float(res.matched_ratio)
+            eig = float(res.hessian_eigenvalues[0])
+            change = se3.relative(T_sv_prior, res.T_target_source)
+            dt_m = float(np.linalg.norm(change[:3, 3]))
+            dr_deg = float(np.degrees(se3.rotation_angle(change[:3, :3])))
+            why = self.health.reason_rejected(ratio, eig, bool(res.converged), dt_m, dr_deg)
+            # 4. accept or keep the prior
+            if why is None:
+                accepted, reason = True, ""
+                T_trunk_prior = se3.inverse(T_sv_trunk) @ res.T_target_source
+            else:
+                reason = why
+        self._T_trunk_base = T_trunk_prior
+        h = self.health.update(stamp_ns * 1e-9, self._odom_dist_m, accepted)
+        if h.state == LOST and not reason:
+            reason = "lost"
+        elif h.state == DEAD_RECKONING and accepted:
+            reason = ""
+        return ChainEstimate(
+            stamp_ns=int(stamp_ns),
+            trunk_index=self._trunk,
+            trunk_id=int(V.ids[self._trunk]),
+            T_trunk_base=self._T_trunk_base.copy(),
+            T_map_base=V.T_map_vertex[self._trunk] @ self._T_trunk_base,
+            state=h.state,
+            accepted=accepted,
+            reason=reason,
+            matched_ratio=ratio,
+            min_eigenvalue=eig,
+            since_localized_s=h.since_localized_s,
+            localize_s=time.perf_counter() - t0,
+        )

@@ -1,0 +1,134 @@
+"""Localization health: localized, dead reckoning or lost, from the registration's figures.
+
+A localization is trusted when the live scan matched enough of the submap (matched ratio) and
+the registration was well conditioned: the smallest eigenvalues of its Gauss-Newton Hessian
+(per matched point) show a degenerate, feature-poor scene (a flat field, a long wall) where a
+direction of the pose is not observed. Between trusted localizations the robot dead-reckons on
+its LiDAR odometry, within limits of time and distance; beyond them it is lost.
+
+Example:
+    >>> h = HealthMonitor(HealthConfig())
+    >>> h.update(0.0, 0.0, accepted=True).state
+    'localized'
+    >>> h.update(1.0, 0.5, accepted=False).state
+    'dead_reckoning'
+    >>> h.update(2.0, 1.5, accepted=False).state
+    'dead_reckoning'
+    >>> h.update(9.0, 8.0, accepted=False).state
+    'lost'
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from virtr.core.errors import ConfigError
+
+LOCALIZED = "localized"
+DEAD_RECKONING = "dead_reckoning"
+LOST = "lost"
+STATES = (LOCALIZED, DEAD_RECKONING, LOST)
+
+
+@dataclass(frozen=True)
+class HealthConfig:
+    """When a localization is accepted and how long dead reckoning may last."""
+
+    min_matched_ratio: float = 0.45
+    """Accept a localization only when more than this share of the scan's points found a
+    submap partner (the published LT&R threshold)."""
+    min_hessian_eigenvalue: float = 0.02
+    """Smallest eigenvalue of the registration's Hessian per matched point below which the
+    scene is degenerate (a pose direction unobserved) and the localization is not accepted."""
+    max_translation_change_m: float = 0.75
+    """Reject a localization that moves the pose more than this from the odometry prior, m."""
+    max_rotation_change_deg: float = 5.0
+    """Reject a localization that turns the pose more than this from the prior, degrees."""
+    max_dead_reckoning_s: float = 5.0
+    """Dead reckoning longer than this since the last accepted localization is 'lost', s."""
+    max_dead_reckoning_m: float = 5.0
+    """Dead reckoning farther than this since the last accepted localization is 'lost', m."""
+
+    def __post_init__(self) -> None:
+        for name in (
+            "max_translation_change_m",
+            "max_rotation_change_deg",
+            "max_dead_reckoning_s",
+            "max_dead_reckoning_m",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"HealthConfig.{name} must be finite and > 0, got {v}")
+        if not 0.0 <= self.min_matched_ratio < 1.0:
+            raise ConfigError(
+                f"HealthConfig.min_matched_ratio must be in [0, 1), got {self.min_matched_ratio}"
+            )
+        if self.min_hessian_eigenvalue < 0:
+            raise ConfigError("HealthConfig.min_hessian_eigenvalue must be >= 0")
+
+
+@dataclass(frozen=True)
+class Health:
+    """The health after one scan.
+
+    Attributes:
+        state: ``localized`` | ``dead_reckoning`` | ``lost``.
+        since_localized_s: time since the last accepted localization, s (inf: never).
+        since_localized_m: odometry distance since then, m (inf: never).
+    """
+
+    state: str
+    since_localized_s: float
+    since_localized_m: float
+
+
+class HealthMonitor:
+    """Tracks time and distance since the last accepted localization (see module docstring)."""
+
+    def __init__(self, config: HealthConfig) -> None:
+        self.config = config
+        self._t_loc = -math.inf
+        self._s_loc = -math.inf
+
+    def reason_rejected(
+        self,
+        matched_ratio: float,
+        min_eigenvalue: float,
+        converged: bool,
+        translation_change_m: float,
+        rotation_change_deg: float,
+    ) -> str | None:
+        """Why a registration must not be accepted, or None when it may."""
+        c = self.config
+        if not converged:
+            return "registration did not converge"
+        if not matched_ratio > c.min_matched_ratio:
+            return f"matched ratio {matched_ratio:.2f} <= {c.min_matched_ratio:.2f}"
+        if not min_eigenvalue >= c.min_hessian_eigenvalue:
+            return (
+                f"degenerate scene: smallest Hessian eigenvalue {min_eigenvalue:.3g} < "
+                f"{c.min_hessian_eigenvalue:.3g}"
+            )
+        if translation_change_m > c.max_translation_change_m:
+            return f"jump of {translation_change_m:.2f} m from the prior"
+        if rotation_change_deg > c.max_rotation_change_deg:
+            return f"turn of {rotation_change_deg:.1f} deg from the prior"
+        return None
+
+    def update(self, t_s: float, odometry_distance_m: float, accepted: bool) -> Health:
+        """The state after a scan at time ``t_s`` with cumulative odometry distance (m).
+
+        The operator's start hint counts as a localization at the first scan.
+        """
+        if accepted or self._t_loc == -math.inf:
+            self._t_loc, self._s_loc = t_s, odometry_distance_m
+        dt, ds = t_s - self._t_loc, odometry_distance_m - self._s_loc
+        c = self.config
+        if accepted:
+            state = LOCALIZED
+        elif dt > c.max_dead_reckoning_s or ds > c.max_dead_reckoning_m:
+            state = LOST
+        else:
+            state = DEAD_RECKONING
+        return Health(state, dt, ds)

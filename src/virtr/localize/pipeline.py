@@ -1,0 +1,106 @@
+"""The repeat-time estimator: LiDAR odometry, then localization against the teach map.
+
+Per scan: odometry registers the scan to its local map (predict, deskew, preprocess,
+register, update); the localization chain composes the odometry increment onto its trunk-relative
+pose and registers the same preprocessed cloud to the trunk's submap. A scan the odometry
+cannot use (empty, non-finite, out of order) is not localized either: the estimate
+dead-reckons on the constant-velocity prediction and says so.
+
+This is what runs on a robot: scans and the teach map in, ``T_trunk_base`` out.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from virtr.core.types import Scan
+from virtr.localize.chain import (
+    ChainConfig,
+    ChainEstimate,
+    LocalizationChain,
+    SubmapSource,
+    TeachVertices,
+)
+from virtr.localize.odometry import LidarOdometry, OdometryConfig
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Odometry and localization options of the repeat estimator."""
+
+    odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    """LiDAR odometry (preprocessing, local map, registration)."""
+    chain: ChainConfig = field(default_factory=ChainConfig)
+    """Localization chain (trunk search, submap registration, health)."""
+
+
+@dataclass(frozen=True)
+class EstimatorOutput:
+    """One scan's result.
+
+    Attributes:
+        chain: the localization chain's estimate (teach-map frame).
+        odometry_ok: the odometry used the scan.
+        odometry_reason: why not (empty when it did).
+        T_odom_base: (4, 4) odometry pose.
+        num_points_in: points in the scan as received.
+        num_points_used: points after preprocessing (0 when unusable).
+        odometry_s: computer time of the odometry step, s.
+        total_s: computer time of the whole scan, s.
+    """
+
+    chain: ChainEstimate
+    odometry_ok: bool
+    odometry_reason: str
+    T_odom_base: np.ndarray
+    num_points_in: int
+    num_points_used: int
+    odometry_s: float
+    total_s: float
+
+
+class RepeatEstimator:
+    """Odometry + localization chain over a teach map (module docstring).
+
+    Args:
+        vertices: the teach vertices of the route.
+        submaps: returns a submap by submap vertex id.
+        T_base_lidar: (4, 4) mounting of the LiDAR on base_link.
+        config: odometry and chain options.
+    """
+
+    def __init__(
+        self,
+        vertices: TeachVertices,
+        submaps: SubmapSource,
+        T_base_lidar: np.ndarray,
+        config: EstimatorConfig | None = None,
+    ) -> None:
+        self.config = config or EstimatorConfig()
+        self.odometry = LidarOdometry(self.config.odometry, T_base_lidar)
+        self.chain = LocalizationChain(vertices, submaps, self.config.chain)
+
+    def start(self, trunk_index: int = 0, T_trunk_base: np.ndarray | None = None) -> None:
+        """Begin at a teach vertex with an operator's hint (default: on the vertex itself)."""
+        self.chain.initialize(trunk_index, np.eye(4) if T_trunk_base is None else T_trunk_base)
+
+    def process(self, scan: Scan) -> EstimatorOutput:
+        """Estimate the robot's pose from one scan (see module docstring)."""
+        t0 = time.perf_counter()
+        odo = self.odometry.register_scan(scan.points_lidar_m, scan.stamp_ns, scan.time_offset_s)
+        t1 = time.perf_counter()
+        cloud = odo.cloud if odo.ok else None
+        est = self.chain.update(scan.stamp_ns, odo.T_odom_base, cloud)
+        return EstimatorOutput(
+            chain=est,
+            odometry_ok=bool(odo.ok),
+            odometry_reason=odo.reason or "",
+            T_odom_base=odo.T_odom_base,
+            num_points_in=scan.num_points,
+            num_points_used=len(odo.cloud.points_m) if odo.ok and odo.cloud is not None else 0,
+            odometry_s=t1 - t0,
+            total_s=time.perf_counter() - t0,
+        )

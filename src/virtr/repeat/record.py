@@ -1,0 +1,169 @@
+"""What a repeat records: one row per scan, a run folder, and repeat vertices in the graph.
+
+The run folder ``SITE/runs/<route>/<run-id>/`` holds
+
+- ``log.npz``: per scan, the fields of :data:`LOG_FIELDS` (estimates in the teach map's frame,
+  truth in the world's frame; truth is absent when replaying real scans),
+- ``config.json``: the repeat's whole configuration, ``summary.json``: its figures,
+
+written into a temporary folder that is renamed into place when complete.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from virtr.core import se3
+from virtr.core.errors import InputError
+from virtr.core.types import Vertex
+from virtr.graph.types import Edge
+from virtr.io.atomic import atomic_dir, write_json
+
+STATE_CODES = {"localized": 0, "dead_reckoning": 1, "lost": 2}
+"""``status`` codes in log.npz."""
+
+LOG_FIELDS = {
+    "stamp_ns": "(K,) int64 scan time since the run's start, ns",
+    "trunk_id": "(K,) int64 trunk teach vertex id",
+    "T_vertex_base_est": "(K, 4, 4) estimated robot pose in the trunk vertex frame",
+    "T_map_base_est": "(K, 4, 4) estimated robot pose in the teach map frame",
+    "status": "(K,) int8 localization state (STATE_CODES)",
+    "accepted": "(K,) bool this scan's localization was accepted",
+    "matched_ratio": "(K,) float32 share of scan points matched to the submap (nan: none)",
+    "min_eigenvalue": "(K,) float32 smallest registration Hessian eigenvalue per point",
+    "odometry_ok": "(K,) bool the odometry could use the scan",
+    "cmd": "(K, 2) float32 commanded (v m/s, omega rad/s) after the supervisor",
+    "lateral_error_est_m": "(K,) float32 estimated signed lateral error (+ left)",
+    "arc_length_m": "(K,) float32 progress along the teach path",
+    "t_estimator_s": "(K,) float32 computer time of odometry + localization, s",
+    "t_control_s": "(K,) float32 computer time of the MPC, s",
+    "T_world_base_true": "(K, 4, 4) true robot pose in the twin's world (twin only)",
+}
+
+_RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+
+
+@dataclass
+class RunLog:
+    """Rows appended per scan; :meth:`arrays` stacks them for ``log.npz``."""
+
+    rows: dict[str, list[Any]] = field(default_factory=lambda: {k: [] for k in LOG_FIELDS})
+
+    def append(self, **values: Any) -> None:
+        """Add one scan's values (every key of LOG_FIELDS; truth may be None)."""
+        missing = set(LOG_FIELDS) - set(values)
+        if missing:
+            raise InputError(f"RunLog.append misses {sorted(missing)}")
+        for k in LOG_FIELDS:
+            self.rows[k].append(values[k])
+
+    def __len__(self) -> int:
+        return len(self.rows["stamp_ns"])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The log as arrays (truth left out when it was not recorded)."""
+        dtypes = {
+            "stamp_ns": np.int64,
+            "trunk_id": np.int64,
+            "status": np.int8,
+            "accepted": bool,
+            "odometry_ok": bool,
+        }
+        out: dict[str, np.ndarray] = {}
+        for k, vals in self.rows.items():
+            if k == "T_world_base_true" and (not vals or vals[0] is None):
+                continue
+            if k.startswith("T_"):
+                out[k] = np.asarray(vals, dtype=np.float64).reshape(-1, 4, 4)
+            elif k == "cmd":
+                out[k] = np.asarray(vals, dtype=np.float32).reshape(-1, 2)
+            else:
+                out[k] = np.asarray(vals, dtype=dtypes.get(k, np.float32))
+        return out
+
+
+def runs_dir(site_dir: str | os.PathLike[str], route: str) -> Path:
+    """``SITE/runs/<route>``."""
+    return Path(site_dir) / "runs" / route
+
+
+def new_run_id(site_dir: str | os.PathLike[str], route: str, prefix: str = "repeat") -> str:
+    """The next free ``<prefix>-NNN`` under ``SITE/runs/<route>``."""
+    d = runs_dir(site_dir, route)
+    used = {p.name for p in d.iterdir()} if d.is_dir() else set()
+    k = 1
+    while f"{prefix}-{k:03d}" in used:
+        k += 1
+    return f"{prefix}-{k:03d}"
+
+
+def write_run(
+    site_dir: str | os.PathLike[str],
+    route: str,
+    run_id: str,
+    log: RunLog,
+    config: dict[str, Any],
+    summary: dict[str, Any],
+) -> Path:
+    """Write the run folder atomically; returns its path."""
+    if not _RUN_ID.match(run_id):
+        raise InputError(f"invalid run id {run_id!r}: letters, digits, '_', '.', '-'")
+    out = runs_dir(site_dir, route) / run_id
+    if out.exists():
+        raise InputError(f"run {out} exists already; choose another run id")
+    with atomic_dir(out) as tmp:
+        arrays = log.arrays()
+        with open(tmp / "log.npz", "wb") as f:
+            np.savez_compressed(f, **arrays)
+        write_json(tmp / "config.json", config)
+        write_json(tmp / "summary.json", {"route": route, "run_id": run_id, **summary})
+    return out
+
+
+def repeat_vertices(
+    run_id: str,
+    first_id: int,
+    log: dict[str, np.ndarray],
+    submap_of: dict[int, tuple[int, np.ndarray]],
+    spacing_m: float = 0.3,
+    angle_deg: float = 10.0,
+) -> tuple[list[Vertex], list[Edge]]:
+    """Repeat vertices every ``spacing_m`` / ``angle_deg`` of the estimated path, with edges.
+
+    Each vertex links to its trunk's submap vertex; temporal edges join consecutive repeat
+    vertices, and a spatial edge joins the trunk teach vertex to each vertex whose scan was
+    localized (``T_trunk_repeatvertex`` = the accepted estimate).
+
+    Args:
+        log: arrays of :class:`RunLog` (needs stamp_ns, trunk_id, T_vertex_base_est,
+            T_map_base_est, accepted).
+        submap_of: teach vertex id -> (submap vertex id, T_submapvertex_vertex (4, 4)).
+    """
+    T = log["T_map_base_est"]
+    keep = [0]
+    for k in range(1, len(T)):
+        d = se3.relative(T[keep[-1]], T[k])
+        ang = np.degrees(se3.rotation_angle(d[:3, :3]))
+        if np.linalg.norm(d[:3, 3]) >= spacing_m or ang >= angle_deg:
+            keep.append(k)
+    vertices: list[Vertex] = []
+    edges: list[Edge] = []
+    for j, k in enumerate(keep):
+        trunk = int(log["trunk_id"][k])
+        sv, T_sv_trunk = submap_of[trunk]
+        T_trunk_v = log["T_vertex_base_est"][k]
+        vid = first_id + j
+        vertices.append(
+            Vertex(vid, int(log["stamp_ns"][k]), T[k], run_id, "repeat", sv, T_sv_trunk @ T_trunk_v)
+        )
+        if j > 0:
+            edges.append(Edge(vid - 1, vid, se3.relative(T[keep[j - 1]], T[k]), "repeat"))
+        if bool(log["accepted"][k]):
+            edges.append(Edge(trunk, vid, T_trunk_v, "repeat", "spatial"))
+    return vertices, edges

@@ -1,0 +1,61 @@
+"""Twin only: where the teach map's frame lies in the ground-truth world.
+
+An LT&R teach map is built in the true world, so its frame is the truth's. A virtual teach map
+lives in the reconstruction's frame; the twin's ``model`` backend records the exact
+reconstruction-to-truth mapping (``SITE/truth/recon_mapping.json``); for other backends the
+reconstruction is georegistered, so the frames agree up to its error (identity is used and
+said so). This module is on the truth side: the estimator never sees it.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from virtr.core import se3
+
+
+@dataclass(frozen=True)
+class TeachToTruth:
+    """Maps teach-map-frame points to the true world.
+
+    Attributes:
+        kind: ``identity`` (LT&R, or no recorded mapping) or ``recon_mapping``.
+        mapping: the ReconMapping, or None.
+    """
+
+    kind: str
+    mapping: object | None = None
+
+    def points(self, points_teach_m: np.ndarray) -> np.ndarray:
+        """(N, 3) true map-frame points of (N, 3) teach-map-frame points, metres."""
+        p = np.asarray(points_teach_m, dtype=np.float64).reshape(-1, 3)
+        if self.mapping is None:
+            return p.copy()
+        return self.mapping.recon_to_truth(p)  # type: ignore[attr-defined]
+
+    def poses_xy_yaw(self, T_teach: np.ndarray) -> np.ndarray:
+        """(N, 3) true (x, y, yaw) of (N, 4, 4) teach-frame poses (yaw from a point 1 m ahead)."""
+        T = np.asarray(T_teach, dtype=np.float64).reshape(-1, 4, 4)
+        here = self.points(T[:, :3, 3])
+        ahead = self.points(T[:, :3, 3] + T[:, :3, 0])
+        d = ahead - here
+        return np.column_stack([here[:, :2], np.arctan2(d[:, 1], d[:, 0])])
+
+    def start_pose(self, T_teach_start: np.ndarray) -> np.ndarray:
+        """(4, 4) true pose (x, y, yaw; z = 0) of the teach path's start."""
+        x, y, yaw = self.poses_xy_yaw(T_teach_start)[0]
+        return se3.pose_from_xyz_yaw(x, y, 0.0, yaw)
+
+
+def teach_to_truth(site_dir: str | os.PathLike[str], map_source: str) -> TeachToTruth:
+    """The mapping for a route map of ``map_source`` (``recon`` or ``lidar``) on a twin site."""
+    site = Path(site_dir)
+    if map_source == "recon" and (site / "truth" / "recon_mapping.json").is_file():
+        from virtr.reconstruct.mapping import load_mapping
+
+        return TeachToTruth("recon_mapping", load_mapping(site))
+    return TeachToTruth("identity")

@@ -1,0 +1,134 @@
+"""The twin robot: MuJoCo Warthog physics plus the LiDAR model in one ground-truth world.
+
+It advances the physics one control tick at a time and, whenever a LiDAR sweep is complete,
+casts it along the robot's true trajectory during that sweep (so it is motion-distorted like a
+real one). Everything true stays inside: a caller on the estimator's side reads only the scans.
+
+Example:
+    >>> from virtr.world import build_world
+    >>> world = build_world("parking", seed=0)
+    >>> robot = TwinRobot(world, lidar_preset="os1-64-512")
+    >>> robot.reset_on_route(world.default_route_xy_m)
+    >>> scans = [s for _ in range(3) for s in robot.step(1.0, 0.0, 0.05)]
+    >>> len(scans), robot.time_s > 0.14
+    (1, True)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from virtr.core import path as P
+from virtr.core import se3
+from virtr.core.errors import InputError, SimulationError
+from virtr.core.types import Scan
+from virtr.world.model import World
+
+
+class TwinRobot:
+    """The simulated Warthog with its LiDAR in a ground-truth world.
+
+    Args:
+        world: the ground-truth world (mesh for the LiDAR, heightfield for the physics).
+        lidar_preset: LiDAR preset name (``virtr.sensors.lidar_config``), or None for no LiDAR.
+        lidar_every: cast every Nth sweep only (1: every sweep at the sensor's rate).
+        seed: seed of the physics and of the sensor noise.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        lidar_preset: str | None = "os1-128",
+        lidar_every: int = 1,
+        seed: int = 0,
+    ) -> None:
+        from virtr.sensors.lidar import LidarModel
+        from virtr.sensors.lidar_config import lidar_preset as preset
+        from virtr.sim.physics import WarthogSim
+
+        if lidar_every < 1:
+            raise InputError(f"lidar_every must be >= 1, got {lidar_every}")
+        self.world = world
+        self.sim = WarthogSim(world.heightfield, seed=seed)
+        self.T_base_lidar = self.sim.params.T_base_lidar
+        self.lidar = LidarModel(world, preset(lidar_preset)) if lidar_preset else None
+        self._every = int(lidar_every)
+        self._rng = np.random.default_rng([int(seed), 7411])
+        self._t: list[float] = []
+        self._T: list[np.ndarray] = []
+        self._t0 = 0.0
+        self._next_sweep = 0.0
+
+    # -- state --------------------------------------------------------------------------------
+
+    def reset(self, x_m: float, y_m: float, yaw_rad: float) -> None:
+        """Put the robot at rest at (x, y, yaw) on the terrain; the clock restarts at 0."""
+        self.sim.reset(x_m, y_m, yaw_rad)
+        self._t0 = self.sim.time_s
+        self._t, self._T = [self._t0], [self.sim.T_map_base]
+        self._next_sweep = self._t0
+
+    def reset_on_route(self, route_xy_m: np.ndarray) -> None:
+        """Reset at the first point of a route (N, 2), heading along its first metres."""
+        route = np.asarray(route_xy_m, dtype=np.float64)[:, :2]
+        dense = P.resample(route, 0.1)
+        heading = float(P.headings_rad(dense[:20])[0])
+        self.reset(float(dense[0, 0]), float(dense[0, 1]), heading)
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since the last reset, seconds."""
+        return self.sim.time_s - self._t0
+
+    @property
+    def stamp_ns(self) -> int:
+        """Simulated time since the last reset, nanoseconds."""
+        return int(round(self.time_s * 1e9))
+
+    @property
+    def T_map_base(self) -> np.ndarray:
+        """(4, 4) true pose of base_link in the world's map frame (truth: evaluation only)."""
+        return self.sim.T_map_base
+
+    @property
+    def sweep_period_s(self) -> float:
+        """Time between delivered sweeps, seconds (inf without a LiDAR)."""
+        return self.lidar.config.period_s * self._every if self.lidar is not None else np.inf
+
+    # -- stepping -----------------------------------------------------------------------------
+
+    def _trajectory(self, query_s: np.ndarray) -> np.ndarray:
+        T_map_base = se3.interpolate_trajectory(np.array(self._t), np.stack(self._T), query_s)
+        return T_map_base @ self.T_base_lidar
+
+    def step(self, v_cmd_mps: float, omega_cmd_radps: float, dt_s: float) -> Iterator[Scan]:
+        """Advance the physics by ``dt_s`` under a (v, omega) command; yield completed sweeps.
+
+        A sweep is stamped with its start time (ns since reset); its points are in the lidar
+        frame at each point's own time.
+
+        Raises:
+            SimulationError: the robot left the world or the physics diverged.
+        """
+        if not self._t:
+            raise SimulationError("TwinRobot.step before reset(): place the robot first")
+        self.sim.step(v_cmd_mps, omega_cmd_radps, dt_s)
+        T = self.sim.T_map_base
+        if not np.all(np.isfinite(T)):
+            raise SimulationError(f"physics diverged at t = {self.time_s:.2f} s")
+        t = self.sim.time_s
+        self._t.append(t)
+        self._T.append(T)
+        if self.lidar is None:
+            return
+        period = self.lidar.config.period_s
+        while t >= self._next_sweep + period:
+            stamp = int(round((self._next_sweep - self._t0) * 1e9))
+            yield self.lidar.scan(self._trajectory, self._next_sweep, stamp, self._rng)
+            self._next_sweep += self.sweep_period_s
+        # Keep only the history a future sweep can need.
+        keep = int(np.searchsorted(self._t, self._next_sweep - 2 * period))
+        if keep > 64:
+            del self._t[: keep - 1], self._T[: keep - 1]

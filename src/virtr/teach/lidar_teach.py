@@ -1,0 +1,175 @@
+"""LT&R teach: drive a route on the site with the LiDAR on and build its teach map from odometry.
+
+This is the paper's baseline (ordinary LiDAR Teach and Repeat). In the twin the "site" is the
+ground-truth world: a pilot drives the route (pure pursuit along the planned waypoints, the same
+planner as the virtual pilot), every LiDAR sweep goes through the robot's own LiDAR odometry,
+and the teach path and the map come from the odometry, never from the truth. The odometry frame
+is anchored at the route's surveyed start pose (in the twin: where the robot was placed), so the
+map lives in the site's frame like a virtual teach map. Recipe of :func:`teach_route_lidar`:
+
+1. waypoints and plan as for the virtual pilot (:mod:`virtr.teach.pilot`);
+2. drive it in the twin; per sweep: odometry -> pose at the sweep's time, cloud (base_link);
+3. the teach path is the odometry path; the map cloud is the odometry clouds in the map frame,
+   thinned on a voxel grid as it grows;
+4. save ``SITE/routes/<name>/teach_path.csv`` (+ sidecar), ``lidar_map.ply`` and the teach map
+   ``graph.sqlite`` (vertices 0.3 m / 10 deg, submaps 1.5 m / 30 deg) with map_source ``lidar``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from virtr.core import se3
+from virtr.core.config import config_to_dict
+from virtr.core.errors import SimulationError
+from virtr.core.types import TeachPath
+from virtr.graph.config import AssociationConfig
+from virtr.localize.odometry import LidarOdometry, OdometryConfig
+from virtr.localize.odometry_map import OdometryMap
+from virtr.teach.pilot import PilotConfig, _plan, _waypoints, route_dir
+
+
+@dataclass(frozen=True)
+class LidarTeachConfig:
+    """How the LT&R teach drives and maps."""
+
+    pilot: PilotConfig = field(default_factory=PilotConfig)
+    """Planning (turn radius, wander) and driving (cruise speed) of the pilot."""
+    lidar_preset: str = "os1-128"
+    """LiDAR model preset."""
+    odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    """The robot's LiDAR odometry."""
+    association: AssociationConfig = field(
+        default_factory=lambda: AssociationConfig(voxel_size_m=0.3)
+    )
+    """Vertices and submaps (LT&R submaps keep the 0.3 m frame voxel)."""
+    map_voxel_m: float = 0.1
+    """Voxel of the accumulated odometry map cloud, metres."""
+    control_rate_hz: float = 20.0
+    """Pilot command rate, Hz."""
+
+
+@dataclass(frozen=True)
+class LidarTeachResult:
+    """What :func:`teach_route_lidar` made.
+
+    Attributes:
+        route_dir: ``SITE/routes/<name>``.
+        teach_path: the odometry path (teach map frame).
+        true_path: (K, 4, 4) true poses at the same stamps (twin truth, for evaluation).
+        figures: JSON-ready summary (length, scans, odometry drift against the truth).
+        files: name -> path of each file written.
+    """
+
+    route_dir: Path
+    teach_path: TeachPath
+    true_path: np.ndarray
+    figures: dict
+    files: dict
+
+
+def teach_route_lidar(
+    site_dir: str | os.PathLike[str],
+    route_name: str,
+    waypoints: np.ndarray | str | os.PathLike[str] | None = None,
+    config: LidarTeachConfig | None = None,
+    latlon: bool = False,
+) -> LidarTeachResult:
+    """Teach ``route_name`` by LiDAR in the site's ground-truth world (module recipe).
+
+    Raises:
+        InputError: bad waypoints. DataError: no ground-truth world.
+        SimulationError: the drive failed or the odometry lost track.
+    """
+    from virtr.graph.association import build_teach_map
+    from virtr.graph.routes import route_graph_path
+    from virtr.io.atomic import sha256_file
+    from virtr.io.ply import write_cloud_ply
+    from virtr.io.site import site_geo_origin_or_none
+    from virtr.sim.follower import FollowerConfig, PurePursuit
+    from virtr.sim.twin import TwinRobot
+    from virtr.teach.pathfile import write_teach_path
+    from virtr.world.store import load_world
+
+    cfg = config or LidarTeachConfig()
+    pc = cfg.pilot
+    site = Path(site_dir)
+    out = route_dir(site, route_name)
+    wp, wp_source = _waypoints(site, waypoints, latlon)
+    _guide, planned = _plan(wp, None, pc)
+    world = load_world(site)
+    robot = TwinRobot(world, cfg.lidar_preset, seed=pc.seed)
+    robot.reset_on_route(planned)
+    T_map_odom = robot.T_map_base  # the surveyed start pose anchors the odometry frame
+    odometry = LidarOdometry(cfg.odometry, robot.T_base_lidar)
+    fcfg = FollowerConfig(cruise_speed_mps=pc.cruise_speed_mps, lookahead_m=pc.lookahead_m)
+    follower = PurePursuit(planned, fcfg)
+    dt = 1.0 / cfg.control_rate_hz
+    max_t = pc.max_duration_s or (follower.length_m / 0.3 + 60.0)
+    stamps, T_est, T_true, failures = [], [], [], 0
+    mapper = OdometryMap(cfg.map_voxel_m)
+    wall0 = time.perf_counter()
+    while robot.time_s < max_t and not follower.done:
+        T = robot.T_map_base
+        v, w = follower.command(T[0, 3], T[1, 3], float(se3.yaw_of(T)))
+        for scan in robot.step(v, w, dt):
+            res = odometry.register_scan(scan.points_lidar_m, scan.stamp_ns, scan.time_offset_s)
+            if not res.ok:
+                failures += 1
+                if failures > 5:
+                    raise SimulationError(f"LT&R teach: odometry failed: {res.reason}")
+                continue
+            T_map_base = T_map_odom @ res.T_odom_base
+            stamps.append(scan.stamp_ns)
+            T_est.append(T_map_base)
+            T_true.append(robot.T_map_base)
+            mapper.add(res.cloud.points_m, T_map_base)
+    if not follower.done:
+        raise SimulationError(f"LT&R teach: the pilot did not finish within {max_t:.0f} s")
+    cloud = mapper.points_map_m()
+    teach = TeachPath(np.asarray(stamps, dtype=np.int64), np.stack(T_est))
+    true = np.stack(T_true)
+    err = np.linalg.norm(teach.T_map_base[:, :2, 3] - true[:, :2, 3], axis=1)
+    length = float(np.linalg.norm(np.diff(teach.xy_m, axis=0), axis=1).sum())
+    figures = {
+        "length_m": length,
+        "num_scans": len(stamps),
+        "odometry_failures": failures,
+        "map_points": int(len(cloud)),
+        "odometry_drift_final_m": float(err[-1]),
+        "odometry_drift_max_m": float(err.max()),
+        "odometry_drift_percent": float(100 * err[-1] / max(length, 1e-9)),
+        "wall_time_s": time.perf_counter() - wall0,
+    }
+    files = {
+        "teach_path": out / "teach_path.csv",
+        "lidar_map": out / "lidar_map.ply",
+        "graph": route_graph_path(site, route_name),
+    }
+    provenance = {
+        "created_by": "virtr.teach.teach_route_lidar",
+        "map_source": "lidar",
+        "waypoints": wp_source,
+        "config": config_to_dict(cfg),
+        "figures": figures,
+    }
+    write_teach_path(files["teach_path"], teach, site=site.name, provenance=provenance)
+    write_cloud_ply(files["lidar_map"], cloud.astype(np.float32))
+    origin = site_geo_origin_or_none(site)
+    report = build_teach_map(
+        teach,
+        cloud,
+        files["graph"],
+        cfg.association,
+        cloud_sha256=sha256_file(files["lidar_map"]),
+        site=site.name,
+        route=route_name,
+        metadata={"map_source": "lidar", **({"geo_origin": origin} if origin else {})},
+    )
+    figures["teach_map"] = report.to_dict()
+    return LidarTeachResult(out, teach, true, figures, files)

@@ -1,0 +1,48 @@
+"""A taught route's teach map from the site's reconstruction (what ``virtr map`` runs)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from virtr.core.errors import DataError
+from virtr.graph.config import AssociationConfig
+from virtr.graph.types import TeachMapReport
+
+
+def build_route_map(
+    site_dir: str | os.PathLike[str], route: str, config: AssociationConfig | None = None
+) -> TeachMapReport:
+    """SITE/routes/ROUTE/teach_path.csv + SITE/recon/cloud.ply -> SITE/routes/ROUTE/graph.sqlite.
+
+    Raises:
+        DataError: no teach path or no reconstruction (the message says which command makes it).
+    """
+    from virtr.graph.association import build_teach_map
+    from virtr.graph.routes import route_graph_path
+    from virtr.io.ply import read_cloud_ply
+    from virtr.io.site import site_geo_origin_or_none
+    from virtr.teach.pathfile import read_teach_path
+
+    site = Path(site_dir)
+    path_file = site / "routes" / route / "teach_path.csv"
+    if not path_file.is_file():
+        raise DataError(f"{path_file} does not exist; teach the route first with `virtr teach`")
+    teach = read_teach_path(path_file)
+    recon_json = site / "recon" / "recon.json"
+    if not recon_json.is_file():
+        raise DataError(f"{site / 'recon'} holds no reconstruction; run `virtr reconstruct`")
+    cloud_sha = json.loads(recon_json.read_text()).get("sha256", {}).get("cloud.ply")
+    points, _normals, _colors = read_cloud_ply(site / "recon" / "cloud.ply")
+    origin = site_geo_origin_or_none(site)
+    return build_teach_map(
+        teach,
+        points,
+        route_graph_path(site, route),
+        config or AssociationConfig(),
+        cloud_sha256=cloud_sha,
+        site=site.name,
+        route=route,
+        metadata={"map_source": "recon", **({"geo_origin": origin} if origin else {})},
+    )

@@ -1,0 +1,90 @@
+"""The closed loop in the twin: LT&R teach of a short route, then repeats (with faults)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from virtr.core import path as P
+from virtr.graph.store import GraphStore
+from virtr.repeat.faults import ScanFaults
+from virtr.repeat.loop import RepeatConfig, run_repeat
+from virtr.teach.lidar_teach import LidarTeachConfig, teach_route_lidar
+from virtr.world import WorldConfig, build_world, save_world
+
+LIDAR = "os1-64-512"  # a lighter scan keeps the test quick; the benchmark uses OS1-128
+ROUTE_M = 22.0
+
+
+@pytest.fixture(scope="module")
+def lidar_site(tmp_path_factory) -> tuple[Path, np.ndarray]:
+    site = tmp_path_factory.mktemp("repeat") / "site"
+    cfg = WorldConfig(ground_spacing_m=2.0, heightfield_resolution_m=0.25, facade_cell_m=2.0)
+    world = build_world("parking", 0, cfg)
+    save_world(world, site)
+    dense = P.resample(world.default_route_xy_m, 0.5)
+    wp = dense[P.cumulative_arc_length(dense) <= ROUTE_M]
+    res = teach_route_lidar(site, "short", wp, LidarTeachConfig(lidar_preset=LIDAR))
+    assert res.figures["odometry_failures"] == 0
+    return site, wp
+
+
+def test_lidar_teach_builds_a_lidar_teach_map(lidar_site) -> None:
+    site, wp = lidar_site
+    summary = json.loads((site / "routes" / "short" / "teach_path.json").read_text())
+    fig = summary["provenance"]["figures"]
+    assert fig["length_m"] == pytest.approx(ROUTE_M, abs=2.0)
+    assert fig["odometry_drift_final_m"] < 0.25  # LiDAR odometry over ~20 m
+    with GraphStore.open(site / "routes" / "short" / "graph.sqlite") as g:
+        assert g.metadata["map_source"] == "lidar"
+        n = g.counts()
+        assert n["vertices"] >= ROUTE_M / 0.3 * 0.8 and n["submaps"] >= 10
+
+
+def test_repeat_follows_the_taught_path(lidar_site) -> None:
+    site, _ = lidar_site
+    cfg = RepeatConfig(lidar_preset=LIDAR, seed=1)
+    res = run_repeat(site, "short", cfg)
+    s = res.summary
+    assert res.completed, s["stop_reason"]
+    assert s["localized_fraction"] > 0.9
+    assert s["true_lateral_rmse_m"] < 0.10
+    assert s["true_lateral_max_m"] < 0.30
+    assert abs(s["estimated_lateral_rmse_m"] - s["true_lateral_rmse_m"]) < 0.08
+    with np.load(res.run_dir / "log.npz") as z:
+        assert z["T_world_base_true"].shape[0] == s["num_scans"]
+        assert np.all(z["status"] == 0)
+    with GraphStore.open(site / "routes" / "short" / "graph.sqlite") as g:
+        runs = [r["run_id"] for r in g.runs()]
+        assert res.run_id in runs
+        assert len(g.vertices(res.run_id)) > 0.8 * ROUTE_M / 0.3
+
+
+def test_silent_lidar_and_bad_scans_never_drive_blind(lidar_site) -> None:
+    site, _ = lidar_site
+    cfg = RepeatConfig(lidar_preset=LIDAR, seed=2, append_to_graph=False)
+    # short faults: NaN points, an empty scan, stamps out of order, 0.4 s of silence
+    faults = ScanFaults(
+        nonfinite=(30, 31),
+        empty=(40,),
+        duplicate_stamp=(50,),
+        backwards_stamp=(60,),
+        silent=tuple(range(70, 74)),
+    )
+    res = run_repeat(site, "short", cfg, run_id="faults-short", faults=faults)
+    assert res.completed, res.summary["stop_reason"]
+    assert res.summary["odometry_failures"] >= 3
+    assert res.summary["lidar_gaps_s"], "the 0.4 s silence must be logged"
+    assert res.summary["true_lateral_rmse_m"] < 0.15
+    # a long silence: the robot holds still and the supervisor stops it
+    res = run_repeat(
+        site, "short", cfg, run_id="faults-long", faults=ScanFaults(silent=tuple(range(50, 100)))
+    )
+    assert not res.completed
+    assert "lost" in res.stop_reason
+    with np.load(res.run_dir / "log.npz") as z:
+        true_xy = z["T_world_base_true"][:, :2, 3]
+    assert P.arc_length(true_xy) < ROUTE_M * 0.8
