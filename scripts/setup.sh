@@ -25,6 +25,23 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   fi
 fi
 
+# The interactive teach's browser test (tests/ui/test_browser.py) drives Debian's headless
+# Chromium through chromedriver (nothing downloads a browser); install them when missing.
+# VIRTR_SKIP_BROWSER=1 skips this, and that test then skips with its reason.
+if [ "${VIRTR_SKIP_BROWSER:-0}" != "1" ] && \
+   { ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; }; then
+  SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+  if command -v apt-get >/dev/null; then
+    echo "virtr setup: installing chromium and chromium-driver with apt-get (browser tests)"
+    { $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+        $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null; } \
+      || echo "virtr setup: could not install chromium; the browser test will skip" >&2
+  else
+    echo "virtr setup: no chromium/chromedriver and no apt-get; the browser test will skip" >&2
+  fi
+fi
+
 if [ ! -x "$VENV/bin/python" ]; then
   echo "virtr setup: creating virtual environment $VENV"
   "$PY" -m venv "$VENV"

@@ -16,6 +16,7 @@ def build_parser() -> argparse.ArgumentParser:
     from virtr.cli import (
         demo_cmd,
         evaluate_cmd,
+        export_cmd,
         map_cmd,
         reconstruct_cmd,
         repeat_cmd,
@@ -23,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
         sim_cmd,
         survey_cmd,
         teach_cmd,
+        teach_drive_cmd,
         world_cmd,
     )
 
@@ -42,10 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
     survey_cmd.register(sub)
     reconstruct_cmd.register(sub)
     teach_cmd.register(sub)
+    teach_drive_cmd.register(sub)
     map_cmd.register(sub)
     repeat_cmd.register(sub)
     replay_cmd.register(sub)
     evaluate_cmd.register(sub)
+    export_cmd.register(sub)
     demo_cmd.register(sub)
     return parser
 
