@@ -22,7 +22,7 @@ def test_top_level_help_lists_stages(capsys):
     "argv, words",
     [
         (["sim", "drive", "--help"], ["m/s", "metres", "--storage", "summary.json"]),
-        (["demo", "--help"], ["--distance", "metres"]),
+        (["demo", "--help"], ["--repeats", "--route-length"]),
         (["world", "--help"], ["--preset", "--seed", "--preview"]),
     ],
 )

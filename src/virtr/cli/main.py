@@ -16,6 +16,7 @@ def build_parser() -> argparse.ArgumentParser:
     from virtr.cli import (
         demo_cmd,
         evaluate_cmd,
+        experiment_cmd,
         export_cmd,
         map_cmd,
         reconstruct_cmd,
@@ -50,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay_cmd.register(sub)
     evaluate_cmd.register(sub)
     export_cmd.register(sub)
+    experiment_cmd.register(sub)
     demo_cmd.register(sub)
     return parser
 
