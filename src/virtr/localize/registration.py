@@ -1,0 +1,342 @@
+"""Registration of a source cloud to a target map: selectable engines behind :func:`register`.
+
+Engines:
+
+- ``"point_to_plane"`` (default, the paper's algorithm): point-to-plane ICP, Gauss-Newton on
+  SE(3) with a right perturbation ``T <- T exp(delta)`` (so ``delta`` and the Hessian live in
+  the source frame, about the robot), robust IRLS weights (Cauchy or Geman-McClure on the
+  point-to-plane residual) times the target point's planarity, in LT&R's two stages (4
+  iterations with 1.5 m pairing / 1.0 m planar gate, then up to 50 with 1.0 / 0.3 m).
+- ``"gicp"`` and ``"vgicp"``: small_gicp's C++ Generalized-ICP (KdTree) and voxelised GICP.
+
+small_gicp's own ``PLANE_ICP`` is not offered: its factor (small_gicp 1.0.1) multiplies the
+normal and the residual element-wise, so it minimises sum_k (n_k r_k)^2 (an axis-weighted
+point-to-point cost) instead of (n . r)^2. Started at the exact truth of a synthetic pair it
+settles 5.7 mm off (ours 1.6 mm, GICP 0.8 mm, point-to-point 8.4 mm); on the real HDL-32E pair
+it lands 1.6 cm from the reference, which is only good to +-2 cm.
+
+Frames: ``T_target_source`` maps source points into the target frame. Units: metres, radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from virtr.core.errors import ConfigError, InputError
+from virtr.core.se3 import exp, validate_pose
+from virtr.localize.preprocess import Cloud, as_points, transform_points
+from virtr.localize.voxel_map import RegistrationTarget, make_target
+
+__all__ = [
+    "ENGINES",
+    "LTR_STAGES",
+    "IcpStage",
+    "RegistrationConfig",
+    "RegistrationResult",
+    "RegistrationTarget",
+    "make_target",
+    "register",
+]
+
+ENGINES = ("point_to_plane", "gicp", "vgicp")
+ROBUST_KERNELS = ("cauchy", "geman_mcclure", "none")
+
+
+@dataclass(frozen=True)
+class IcpStage:
+    """One stage of the ICP schedule.
+
+    Example:
+        >>> coarse = IcpStage(10, 3.0, 3.0, 2.0)  # for low-rate, fast-turning sensors
+        >>> (coarse,) + LTR_STAGES == (coarse, LTR_STAGES[0], LTR_STAGES[1])
+        True
+    """
+
+    max_iterations: int
+    """Gauss-Newton iterations at most (the stage ends early on a small update)."""
+    pairing_distance_m: float
+    """Nearest neighbours farther than this are not paired, metres."""
+    planar_distance_m: float
+    """Pairs whose point-to-plane residual exceeds this are dropped, metres."""
+    robust_scale_m: float = 0.2
+    """Scale c of the robust kernel in this stage (Cauchy weight 1/2 at |r| = c), metres. A
+    wide kernel first, a tight one last: a tight kernel far from the solution favours the
+    pairs that already agree and crawls."""
+
+
+LTR_STAGES = (IcpStage(4, 1.5, 1.0, 1.0), IcpStage(50, 1.0, 0.3, 0.2))
+"""LT&R (VT&R3) schedule: 4 iterations at 1.5 m pairing / 1.0 m planar gate, then up to 50 at
+1.0 m / 0.3 m; robust scales 1.0 m then 0.2 m."""
+
+
+@dataclass(frozen=True)
+class RegistrationConfig:
+    """Which engine registers, and how (defaults: the paper's point-to-plane ICP).
+
+    Example:
+        >>> import numpy as np
+        >>> g = np.mgrid[-5:5:0.25, -5:5:0.25].reshape(2, -1).T
+        >>> floor, wall = np.c_[g, 0 * g[:, 0]], np.c_[g[:, :1], 0 * g[:, 0] + 5, g[:, 1:] + 5]
+        >>> room = np.concatenate([floor, wall, wall[:, [1, 0, 2]]])
+        >>> target = make_target(room)
+        >>> T = np.eye(4); T[:3, 3] = (0.2, -0.1, 0.05)
+        >>> res = register(room - T[:3, 3], target, np.eye(4), RegistrationConfig())
+        >>> res.converged, bool(np.allclose(res.T_target_source, T, atol=1e-3))
+        (True, True)
+    """
+
+    engine: str = "point_to_plane"
+    """One of ``ENGINES``: ``"point_to_plane"`` (ours), ``"gicp"`` or ``"vgicp"`` (small_gicp)."""
+    stages: tuple[IcpStage, ...] = LTR_STAGES
+    """The ICP schedule, run in order (the gicp engines use each stage's pairing distance)."""
+    robust_kernel: str = "cauchy"
+    """IRLS weight on the point-to-plane residual: ``"cauchy"``, ``"geman_mcclure"``, ``"none"``
+    (scale: each stage's ``robust_scale_m``)."""
+    min_planarity: float = 0.5
+    """Target points less planar than this (0..1, ``1 - l1 / l2``) are never paired."""
+    planarity_weight: bool = True
+    """Multiply each pair's weight by its target point's planarity."""
+    max_source_points: int = 2000
+    """The point-to-plane engine registers a seeded random subset of at most this many source
+    points (speed; the small_gicp engines use all, their source covariances need them)."""
+    translation_tol_m: float = 1e-3
+    """A stage ends when an update moves less than this, metres ..."""
+    rotation_tol_rad: float = 1e-3
+    """... and turns less than this, radians."""
+    min_matched: int = 30
+    """Fewer final inlier pairs than this and the result is not converged."""
+    gicp_neighbors: int = 10
+    """k of the source / target covariance estimation for the gicp engines."""
+    vgicp_voxel_size_m: float = 0.75
+    """Voxel of the Gaussian voxel map of the ``"vgicp"`` engine, metres (on the real HDL-32E
+    pair 0.5 diverged from 0.3 m-off priors and 1.0 settled 2 cm off)."""
+    num_threads: int = 2
+    """Threads for the KdTree searches and small_gicp."""
+    seed: int = 0
+    """Seed of the source subset."""
+
+    def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            hint = (
+                "; small_gicp's PLANE_ICP is biased (element-wise normal weighting), use "
+                "'point_to_plane'"
+                if self.engine.lower() in ("plane_icp", "small_gicp_plane_icp")
+                else ""
+            )
+            raise ConfigError(f"engine must be one of {ENGINES}, got {self.engine!r}{hint}")
+        if self.robust_kernel not in ROBUST_KERNELS:
+            raise ConfigError(f"robust_kernel must be one of {ROBUST_KERNELS}")
+        if not self.stages or any(
+            s.max_iterations < 1
+            or s.pairing_distance_m <= 0
+            or s.planar_distance_m <= 0
+            or s.robust_scale_m <= 0
+            for s in self.stages
+        ):
+            raise ConfigError("stages must be non-empty, with iterations >= 1 and scales > 0")
+        if self.max_source_points < 6 or self.num_threads < 1:
+            raise ConfigError("max_source_points must be >= 6 and num_threads >= 1")
+
+
+@dataclass(frozen=True)
+class RegistrationResult:
+    """Outcome of :func:`register`.
+
+    Attributes:
+        T_target_source: (4, 4) estimated pose of the source frame in the target frame.
+        converged: the last stage ended on a small update with at least ``min_matched`` pairs.
+        iterations: Gauss-Newton iterations over all stages (small_gicp's count for its engines).
+        num_matched: inlier pairs (both gates of the last stage) at the last linearisation.
+        matched_ratio: fraction of (registered) source points with a target neighbour within
+            the last stage's pairing distance.
+        inlier_ratio: fraction of (registered) source points that are inliers
+            (``num_matched / num_source``).
+        rmse_m: root mean square point-to-plane residual of the inliers, metres.
+        hessian: (6, 6) point-to-plane Gauss-Newton information sum_i w_i J_i^T J_i / num_matched
+            at the final pose, in the source frame, order (translation, rotation); the same
+            definition for every engine so health checks can compare them.
+        hessian_eigenvalues: (6,) its eigenvalues, ascending (small = a degenerate direction,
+            e.g. along a corridor or in the plane of flat ground).
+        engine: the engine that ran.
+        num_source: source points registered (after the subset).
+    """
+
+    T_target_source: np.ndarray
+    converged: bool
+    iterations: int
+    num_matched: int
+    matched_ratio: float
+    inlier_ratio: float
+    rmse_m: float
+    hessian: np.ndarray = field(repr=False)
+    hessian_eigenvalues: np.ndarray
+    engine: str = "point_to_plane"
+    num_source: int = 0
+
+
+def _robust_weight(r: np.ndarray, kernel: str, c: float) -> np.ndarray:
+    if kernel == "none":
+        return np.ones_like(r)
+    u = 1.0 / (1.0 + (r / c) ** 2)
+    return u if kernel == "cauchy" else u * u
+
+
+@dataclass
+class _Linearization:
+    H: np.ndarray
+    g: np.ndarray
+    num_matched: int
+    num_paired: int
+    rmse_m: float
+
+
+def _linearize(
+    src: np.ndarray, target: RegistrationTarget, T: np.ndarray, stage: IcpStage, cfg
+) -> _Linearization:
+    """Pairs, gates and the weighted normal equations at pose T (right perturbation).
+
+    Residual r = n . (T p - q) of source point p paired with target point q (normal n);
+    with ``T <- T exp(delta)``, d r / d rho = m = R^T n and d r / d phi = p x m.
+    """
+    q = transform_points(T, src)
+    idx, d2 = target.tree.batch_knn_search(q, 1, num_threads=cfg.num_threads)
+    paired = np.flatnonzero(np.asarray(d2).reshape(-1) <= stage.pairing_distance_m**2)
+    t = target.packed[np.asarray(idx).reshape(-1).view(np.int64)[paired]]  # (K, 7)
+    r = np.einsum("ij,ij->i", t[:, 3:6], q[paired] - t[:, :3])
+    ok = np.flatnonzero((np.abs(r) <= stage.planar_distance_m) & (t[:, 6] >= cfg.min_planarity))
+    t, r = t[ok], r[ok]
+    w = _robust_weight(r, cfg.robust_kernel, stage.robust_scale_m)
+    if cfg.planarity_weight:
+        w *= t[:, 6]
+    p = src[paired[ok]]
+    m = t[:, 3:6] @ T[:3, :3]
+    A = np.empty((len(r), 7))  # [J | r]
+    A[:, :3] = m
+    A[:, 3] = p[:, 1] * m[:, 2] - p[:, 2] * m[:, 1]
+    A[:, 4] = p[:, 2] * m[:, 0] - p[:, 0] * m[:, 2]
+    A[:, 5] = p[:, 0] * m[:, 1] - p[:, 1] * m[:, 0]
+    A[:, 6] = r
+    M = (A * w[:, None]).T @ A
+    rmse = float(np.sqrt(np.mean(r * r))) if len(r) else float("inf")
+    return _Linearization(M[:6, :6], M[:6, 6], len(r), len(paired), rmse)
+
+
+def _solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``-H^+ g`` with directions of (relatively) zero information left untouched."""
+    lam, V = np.linalg.eigh(H)
+    keep = lam > max(lam[-1], 0.0) * 1e-9
+    if not np.any(keep):
+        return np.zeros(6)
+    Vk = V[:, keep]
+    return -(Vk @ ((Vk.T @ g) / lam[keep]))
+
+
+def _point_to_plane(src, target, T, cfg) -> tuple[np.ndarray, bool, int, _Linearization]:
+    iterations = 0
+    small = False
+    lin = None
+    for stage in cfg.stages:
+        small = False
+        for _ in range(stage.max_iterations):
+            lin = _linearize(src, target, T, stage, cfg)
+            iterations += 1
+            if lin.num_matched < 6:
+                return T, False, iterations, lin
+            delta = _solve(lin.H, lin.g)
+            T = T @ exp(delta)
+            if (
+                np.linalg.norm(delta[:3]) < cfg.translation_tol_m
+                and np.linalg.norm(delta[3:]) < cfg.rotation_tol_rad
+            ):
+                small = True
+                break
+    return T, small, iterations, lin
+
+
+def _small_gicp(src, target, T, cfg) -> tuple[np.ndarray, bool, int]:
+    import small_gicp
+
+    source = small_gicp.PointCloud(src)
+    small_gicp.estimate_covariances(source, None, cfg.gicp_neighbors, cfg.num_threads)
+    iterations, converged = 0, False
+    for stage in cfg.stages:
+        common = dict(
+            max_correspondence_distance=stage.pairing_distance_m,
+            num_threads=cfg.num_threads,
+            max_iterations=stage.max_iterations,
+            rotation_epsilon=cfg.rotation_tol_rad,
+            translation_epsilon=cfg.translation_tol_m,
+        )
+        if cfg.engine == "gicp":
+            tgt = target.small_gicp_cloud(cfg.gicp_neighbors)
+            res = small_gicp.align(
+                tgt,
+                source,
+                target.tree,
+                init_T_target_source=T,
+                registration_type="GICP",
+                **common,
+            )
+        else:
+            vmap = target.gaussian_voxel_map(cfg.vgicp_voxel_size_m, cfg.gicp_neighbors)
+            res = small_gicp.align(vmap, source, init_T_target_source=T, **common)
+        T = np.asarray(res.T_target_source, dtype=np.float64)
+        iterations += int(res.iterations)
+        converged = bool(res.converged)
+    return T, converged, iterations
+
+
+def register(
+    source: Cloud | np.ndarray,
+    target: RegistrationTarget,
+    T_target_source_init: np.ndarray,
+    config: RegistrationConfig | None = None,
+) -> RegistrationResult:
+    """Estimate the pose of a source cloud in a target map.
+
+    Args:
+        source: a :class:`~virtr.localize.preprocess.Cloud` or (N, 3) points in the source
+            frame, metres (normals of the source are not needed).
+        target: the map, from :func:`make_target`.
+        T_target_source_init: (4, 4) initial guess (the prior).
+        config: engine and schedule (:class:`RegistrationConfig`).
+
+    Returns:
+        A :class:`RegistrationResult`; check ``converged`` and ``matched_ratio`` before use.
+
+    Raises:
+        InputError: an empty or non-finite source, a non-rigid initial pose.
+    """
+    cfg = config or RegistrationConfig()
+    pts = source.points_m if isinstance(source, Cloud) else source
+    src = as_points(pts, "source points")
+    if len(src) == 0 or not np.all(np.isfinite(src)):
+        raise InputError("the source cloud is empty or has NaN/inf points; preprocess it first")
+    T0 = validate_pose(T_target_source_init, "T_target_source_init").copy()
+    if cfg.engine == "point_to_plane" and len(src) > cfg.max_source_points:
+        pick = np.random.default_rng(cfg.seed).choice(len(src), cfg.max_source_points, False)
+        src = src[np.sort(pick)]
+    if cfg.engine == "point_to_plane":
+        T, small, iterations, lin = _point_to_plane(src, target, T0, cfg)
+    else:
+        T, small, iterations = _small_gicp(src, target, T0, cfg)
+        lin = None
+    if lin is None or cfg.engine != "point_to_plane":
+        lin = _linearize(src, target, T, cfg.stages[-1], cfg)
+    k = max(lin.num_matched, 1)
+    H = lin.H / k
+    return RegistrationResult(
+        T_target_source=T,
+        converged=bool(small and lin.num_matched >= cfg.min_matched),
+        iterations=iterations,
+        num_matched=lin.num_matched,
+        matched_ratio=lin.num_paired / len(src),
+        inlier_ratio=lin.num_matched / len(src),
+        rmse_m=lin.rmse_m,
+        hessian=H,
+        hessian_eigenvalues=np.linalg.eigvalsh(H),
+        engine=cfg.engine,
+        num_source=len(src),
+    )
