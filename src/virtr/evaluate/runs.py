@@ -136,7 +136,7 @@ def evaluate_route(
         DataError: no teach path, no runs, or a partial / foreign run folder.
         InputError: ``require_markers`` and the site has no ground markings.
     """
-    from virtr.repeat.truthframe import teach_to_truth
+    from virtr.repeat.truthframe import teach_path_in_truth, teach_to_truth, true_teach_path_file
     from virtr.teach.ruler import virtual_ruler
 
     site = Path(site_dir)
@@ -159,7 +159,7 @@ def evaluate_route(
     label = label or route
     est = tuple(lateral_error(T_teach, r.T_map_base_est, route=label, name=r.run_id) for r in runs)
     truth = teach_to_truth(site, source)
-    teach_true_xy = truth.points(T_teach[:, :3, 3])[:, :2]
+    teach_true_xy = teach_path_in_truth(site, route, T_teach, source)
     meas = tuple(
         lateral_error(teach_true_xy, r.T_world_base_true, route=label, name=r.run_id)
         for r in runs
@@ -172,9 +172,15 @@ def evaluate_route(
     if marks is not None and meas:
         ids, xy_true = marks
         xyz = np.column_stack([xy_true, np.zeros(len(xy_true))])
-        xy_teach = xyz[:, :2] if truth.mapping is None else truth.mapping.truth_to_recon(xyz)[:, :2]  # type: ignore[attr-defined]
-        stamps = np.arange(len(T_teach), dtype=np.int64)
-        teach_r = virtual_ruler(T_teach[:, :2, 3], stamps, ids, xy_teach)
+        if true_teach_path_file(site, route).is_file():  # LT&R: a ruler at the real teach
+            path_xy, marks_xy = teach_true_xy, xy_true
+        elif truth.mapping is not None:  # VirT&R: the marks as they lie in the reconstruction
+            path_xy = T_teach[:, :2, 3]
+            marks_xy = truth.mapping.truth_to_recon(xyz)[:, :2]  # type: ignore[attr-defined]
+        else:
+            path_xy, marks_xy = T_teach[:, :2, 3], xy_true
+        stamps = np.arange(len(path_xy), dtype=np.int64)
+        teach_r = virtual_ruler(path_xy, stamps, ids, marks_xy)
         keep = ~teach_r.beyond_end
         offs = []
         for r in runs:

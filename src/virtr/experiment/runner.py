@@ -17,6 +17,7 @@ Each finished stage is recorded in ``OUT/<preset>/experiment.json``; a rerun ski
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import time
 from collections.abc import Callable
@@ -188,7 +189,9 @@ def _repeats(
             done += 1
             progress(f"{site.name}: repeats", done, total)
         return
-    with ProcessPoolExecutor(max_workers=min(cfg.workers, total)) as pool:
+    # spawn, not fork: the parent has OpenMP/BLAS threads that a forked child would deadlock on
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(cfg.workers, total), mp_context=ctx) as pool:
         futures = [pool.submit(_one_repeat, *j) for j in jobs]
         for f in as_completed(futures):
             f.result()

@@ -38,7 +38,7 @@ class HealthConfig:
     min_matched_ratio: float = 0.45
     """Accept a localization only when more than this share of the scan's points found a
     submap partner (the published LT&R threshold)."""
-    min_hessian_eigenvalue: float = 0.02
+    min_hessian_eigenvalue: float = 0.005
     """Smallest eigenvalue of the registration's Hessian per matched point below which the
     scene is degenerate (a pose direction unobserved) and the localization is not accepted."""
     max_translation_change_m: float = 0.75

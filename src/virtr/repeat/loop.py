@@ -18,7 +18,9 @@ The run goes to ``SITE/runs/<route>/<run-id>`` and its repeat vertices into the 
 from __future__ import annotations
 
 import os
+import re
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,7 +44,7 @@ from virtr.repeat.record import (
     write_run,
 )
 from virtr.repeat.teachmap import TeachMap, open_teach_map
-from virtr.repeat.truthframe import teach_to_truth
+from virtr.repeat.truthframe import teach_path_in_truth, teach_to_truth
 from virtr.world.changes import RepeatDayConfig
 
 
@@ -195,6 +197,7 @@ def run_repeat(
         v = w = 0.0
         lat_err, solver_ok, t_scan = 0.0, True, 0.0
         gaps: list[tuple[float, float]] = []
+        rejected: Counter[str] = Counter()
         completed, stop_reason = False, ""
         wall0 = time.perf_counter()
         while robot.time_s < max_t and not completed and not stop_reason:
@@ -214,6 +217,8 @@ def run_repeat(
                 t_scan = robot.time_s
                 out = estimator.process(scan)
                 est = out.chain
+                if not est.accepted:
+                    rejected[re.sub(r"[-+]?\d[\d.e+-]*", "#", est.reason)] += 1
                 x, y, yaw = est.T_map_base[0, 3], est.T_map_base[1, 3], se3.yaw_of(est.T_map_base)
                 cmd = tracker.update(np.array([x, y, yaw], dtype=np.float64))
                 decision = supervisor.update(
@@ -248,7 +253,7 @@ def run_repeat(
         if len(log) == 0:
             raise SimulationError("the repeat received no LiDAR scan; check the LiDAR preset")
         arrays = log.arrays()
-        truth_xy = truth.points(V.T_map_vertex[:, :3, 3])[:, :2]
+        truth_xy = teach_path_in_truth(site, route, V.T_map_vertex, tmap.source)
         summary = {
             "site": site.name,
             "map_source": tmap.source,
@@ -257,6 +262,7 @@ def run_repeat(
             "stop_reason": stop_reason or ("" if completed else f"timeout after {max_t:.0f} s"),
             "route_length_m": length,
             "lidar_gaps_s": [[round(a, 2), round(b, 2)] for a, b in gaps],
+            "localization_rejected": dict(rejected.most_common()),
             **_figures(arrays, truth_xy, wall),
         }
         run_dir = write_run(site, route, run_id, log, config_to_dict(cfg), summary)

@@ -51,6 +51,32 @@ class TeachToTruth:
         return se3.pose_from_xyz_yaw(x, y, 0.0, yaw)
 
 
+TRUE_TEACH_PATH = "teach_path_true.csv"
+"""``SITE/truth/routes/<route>/teach_path_true.csv``: where an LT&R teach pass really drove."""
+
+
+def true_teach_path_file(site_dir: str | os.PathLike[str], route: str) -> Path:
+    """Where the twin keeps the true path of a route's teach pass (LT&R teach writes it)."""
+    return Path(site_dir) / "truth" / "routes" / route / TRUE_TEACH_PATH
+
+
+def teach_path_in_truth(
+    site_dir: str | os.PathLike[str], route: str, T_teach: np.ndarray, map_source: str
+) -> np.ndarray:
+    """(N, 2) xy of the teach path in the true world (the reference of the measured error).
+
+    An LT&R teach pass's own true path when recorded (its map is distorted like its odometry,
+    so the repeat retraces where the teach really drove); else the teach path mapped by
+    :func:`teach_to_truth`.
+    """
+    f = true_teach_path_file(site_dir, route)
+    if f.is_file():
+        from virtr.teach.pathfile import read_teach_path
+
+        return read_teach_path(f).xy_m.copy()
+    return teach_to_truth(site_dir, map_source).points(np.asarray(T_teach)[:, :3, 3])[:, :2]
+
+
 def teach_to_truth(site_dir: str | os.PathLike[str], map_source: str) -> TeachToTruth:
     """The mapping for a route map of ``map_source`` (``recon`` or ``lidar``) on a twin site."""
     site = Path(site_dir)

@@ -91,6 +91,7 @@ def teach_route_lidar(
     from virtr.io.atomic import sha256_file
     from virtr.io.ply import write_cloud_ply
     from virtr.io.site import site_geo_origin_or_none
+    from virtr.repeat.truthframe import true_teach_path_file
     from virtr.sim.follower import FollowerConfig, PurePursuit
     from virtr.sim.twin import TwinRobot
     from virtr.teach.pathfile import write_teach_path
@@ -159,6 +160,16 @@ def teach_route_lidar(
         "figures": figures,
     }
     write_teach_path(files["teach_path"], teach, site=site.name, provenance=provenance)
+    files["true_path"] = true_teach_path_file(site, route_name)
+    write_teach_path(
+        files["true_path"],
+        TeachPath(teach.stamps_ns, true),
+        site=site.name,
+        provenance={
+            "created_by": "virtr.teach.teach_route_lidar",
+            "what": "twin truth: where the LT&R teach pass really drove",
+        },
+    )
     write_cloud_ply(files["lidar_map"], cloud.astype(np.float32))
     origin = site_geo_origin_or_none(site)
     report = build_teach_map(
