@@ -40,7 +40,7 @@ def drive(world, route_xy, metres: float, lidar: str, seed: int):
         v, w = follower.command(T[0, 3], T[1, 3], float(se3.yaw_of(T)))
         for s in robot.step(v, w, 0.05):
             scans.append(s)
-            truth.append(robot.T_map_base)
+            truth.append(robot.true_pose_at(s.stamp_ns))
     return scans, np.stack(truth), robot.T_base_lidar
 
 
@@ -95,6 +95,7 @@ def main() -> None:
     ap.add_argument("--preset", default="parking")
     ap.add_argument("--metres", type=float, default=40.0)
     ap.add_argument("--lidar", default="os1-128")
+    ap.add_argument("--no-peer", action="store_true", help="skip KISS-ICP")
     args = ap.parse_args()
 
     from virtr.graph.association import build_teach_map
@@ -158,6 +159,8 @@ def main() -> None:
         f"  localization accepted {acc * 100:.0f} %, xy error vs truth: median "
         f"{np.median(err) * 100:.1f} cm, p95 {np.percentile(err, 95) * 100:.1f} cm"
     )
+    if args.no_peer:
+        return
     period = 0.1
     T_kiss, t_kiss = kiss_icp(rep_scans, period)
     d_v = drift(T_odo, rep_true)

@@ -94,8 +94,11 @@ class ChainConfig:
     """Trunk search looks this many vertices ahead of the current trunk."""
     search_back: int = 10
     """... and this many behind it."""
-    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
-    """Registration of the live scan to the trunk's submap."""
+    registration: RegistrationConfig = field(
+        default_factory=lambda: RegistrationConfig(max_source_points=1000)
+    )
+    """Registration of the live scan to the trunk's submap (starting from the odometry prior,
+    1000 scan points pin the pose as well as 2000 at half the cost)."""
     health: HealthConfig = field(default_factory=HealthConfig)
     """Acceptance thresholds and dead-reckoning limits."""
     target_cache: int = 4

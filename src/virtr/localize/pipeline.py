@@ -46,6 +46,8 @@ class EstimatorOutput:
         odometry_ok: the odometry used the scan.
         odometry_reason: why not (empty when it did).
         T_odom_base: (4, 4) odometry pose.
+        twist_base: (6,) body twist (m/s, rad/s) of the odometry's velocity model: extrapolate
+            ``chain.T_map_base @ se3.exp(twist_base * dt)`` to a time ``dt`` after the scan.
         num_points_in: points in the scan as received.
         num_points_used: points after preprocessing (0 when unusable).
         odometry_s: computer time of the odometry step, s.
@@ -56,6 +58,7 @@ class EstimatorOutput:
     odometry_ok: bool
     odometry_reason: str
     T_odom_base: np.ndarray
+    twist_base: np.ndarray
     num_points_in: int
     num_points_used: int
     odometry_s: float
@@ -99,6 +102,7 @@ class RepeatEstimator:
             odometry_ok=bool(odo.ok),
             odometry_reason=odo.reason or "",
             T_odom_base=odo.T_odom_base,
+            twist_base=self.odometry.twist_base,
             num_points_in=scan.num_points,
             num_points_used=len(odo.cloud.points_m) if odo.ok and odo.cloud is not None else 0,
             odometry_s=t1 - t0,

@@ -373,7 +373,8 @@ def preprocess(
     R, t = T[:3, :3], T[:3, 3]
     if cfg.body_min_base_m is not None and n_in:
         lo, hi = np.asarray(cfg.body_min_base_m), np.asarray(cfg.body_max_base_m)
-        x_base = rotate_points(pts, R[:1])[:, 0] + t[0]
+        with np.errstate(invalid="ignore"):  # NaN/inf points are already out of ``keep``
+            x_base = rotate_points(pts, R[:1])[:, 0] + t[0]
         near = np.flatnonzero(keep & (x_base >= lo[0]) & (x_base <= hi[0]))
         p_near = transform_points(T, pts[near])
         keep[near[np.all((p_near >= lo) & (p_near <= hi), axis=1)]] = False

@@ -210,8 +210,8 @@ def run_repeat(
                 if decision.stop:
                     stop_reason = f"{decision.reason} (no LiDAR scan since t = {t_scan:.1f} s)"
                     break
-            for scan in robot.step(v, w, dt):
-                scan = faults.apply(scan)
+            for raw in robot.step(v, w, dt):
+                scan = faults.apply(raw)
                 if scan is None:  # the LiDAR was silent
                     continue
                 t_scan = robot.time_s
@@ -219,11 +219,12 @@ def run_repeat(
                 est = out.chain
                 if not est.accepted:
                     rejected[re.sub(r"[-+]?\d[\d.e+-]*", "#", est.reason)] += 1
-                x, y, yaw = est.T_map_base[0, 3], est.T_map_base[1, 3], se3.yaw_of(est.T_map_base)
+                # the estimate is at the scan's stamp: extrapolate it to now for the controller
+                lag_s = min(max(robot.time_s - scan.stamp_ns * 1e-9, 0.0), cfg.max_scan_gap_s)
+                T_now = est.T_map_base @ se3.exp(out.twist_base * lag_s)
+                x, y, yaw = T_now[0, 3], T_now[1, 3], se3.yaw_of(T_now)
                 cmd = tracker.update(np.array([x, y, yaw], dtype=np.float64))
-                decision = supervisor.update(
-                    scan.stamp_ns * 1e-9, est.state, cmd.lateral_error_m, cmd.ok
-                )
+                decision = supervisor.update(robot.time_s, est.state, cmd.lateral_error_m, cmd.ok)
                 v, w = supervisor.filter((cmd.v_mps, cmd.omega_radps))
                 lat_err, solver_ok = cmd.lateral_error_m, cmd.ok
                 log.append(
@@ -241,7 +242,7 @@ def run_repeat(
                     arc_length_m=cmd.arc_length_m,
                     t_estimator_s=out.total_s,
                     t_control_s=cmd.solve_time_s,
-                    T_world_base_true=robot.T_map_base,
+                    T_world_base_true=robot.true_pose_at(raw.stamp_ns),
                 )
                 if decision.stop:
                     stop_reason = decision.reason

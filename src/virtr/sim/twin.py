@@ -92,6 +92,11 @@ class TwinRobot:
         """(4, 4) true pose of base_link in the world's map frame (truth: evaluation only)."""
         return self.sim.T_map_base
 
+    def true_pose_at(self, stamp_ns: int) -> np.ndarray:
+        """(4, 4) true T_map_base at a recent stamp (ns since reset; truth: evaluation only)."""
+        t = self._t0 + stamp_ns * 1e-9
+        return se3.interpolate_trajectory(np.array(self._t), np.stack(self._T), np.array([t]))[0]
+
     @property
     def sweep_period_s(self) -> float:
         """Time between delivered sweeps, seconds (inf without a LiDAR)."""
