@@ -56,24 +56,15 @@ def _reference(path: Path, n: int) -> tuple:
     return np.asarray(stamps), np.asarray(T)
 
 
-def _select(stamps, T, scan_names: list[str]):  # noqa: ANN202
-    """Poses for the scans: by the number in each file name when it indexes the pose list."""
-    import re
-
-    import numpy as np
-
-    nums = [re.findall(r"\d+", s) for s in scan_names]
-    if all(nums) and len(T) > len(scan_names):
-        idx = np.array([int(x[-1]) for x in nums])
-        if idx.max() < len(T):
-            return stamps[idx], T[idx]
-    return stamps[: len(scan_names)], T[: len(scan_names)]
-
-
 def run_replay_cmd(args: argparse.Namespace) -> int:
     """Read scans (+ poses) -> replay_scans -> files + summary."""
     from virtr.core.types import Scan, TeachPath
-    from virtr.io.scan_sequence import read_bag_scans, read_scan_folder, scan_files
+    from virtr.io.scan_sequence import (
+        poses_for_files,
+        read_bag_scans,
+        read_scan_folder,
+        scan_files,
+    )
     from virtr.repeat.replay import ReplayConfig, replay_scans
     from virtr.teach.pathfile import write_tum
 
@@ -81,10 +72,10 @@ def run_replay_cmd(args: argparse.Namespace) -> int:
     ref = None
     is_bag = src.is_file() or (src / "metadata.yaml").is_file()
     if not is_bag:
-        names = [p.name for p in scan_files(src)]
+        files = scan_files(src)
         stamps = None
         if args.poses is not None:
-            stamps, ref = _select(*_reference(args.poses, len(names)), names)
+            stamps, ref = poses_for_files(*_reference(args.poses, 1), files)
         scans: list[Scan] = read_scan_folder(src, stamps, args.rate)
     else:
         scans = read_bag_scans(src, args.topic)

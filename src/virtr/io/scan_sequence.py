@@ -109,3 +109,18 @@ def read_pose_blocks(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarr
     T[:, 3] = [0.0, 0.0, 0.0, 1.0]
     T[:, :3, :3] = se3.so3_project(T[:, :3, :3])
     return stamps, T
+
+
+def poses_for_files(
+    stamps_ns: np.ndarray, T: np.ndarray, files: list[Path]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The poses of ``files``: by the last number in each file name when the pose list is
+    longer and those numbers index it (``full30.pcd`` -> pose 30), else the first ones."""
+    nums = [re.findall(r"\d+", f.name) for f in files]
+    if all(nums) and len(T) > len(files):
+        idx = np.array([int(x[-1]) for x in nums])
+        if idx.max() < len(T):
+            return stamps_ns[idx], T[idx]
+    if len(T) < len(files):
+        raise DataError(f"{len(T)} reference poses for {len(files)} scans")
+    return stamps_ns[: len(files)], T[: len(files)]

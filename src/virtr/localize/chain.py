@@ -160,6 +160,7 @@ class LocalizationChain:
         self._T_trunk_base = np.eye(4)
         self._T_odom_prev: np.ndarray | None = None
         self._odom_dist_m = 0.0
+        self._localized = False
 
     def initialize(self, trunk_index: int, T_trunk_base: np.ndarray) -> None:
         """Start at a vertex with a pose hint (e.g. identity: the robot is at the route start)."""
@@ -168,6 +169,7 @@ class LocalizationChain:
         self._trunk = int(trunk_index)
         self._T_trunk_base = se3.validate_pose(T_trunk_base, "T_trunk_base").copy()
         self._T_odom_prev = None
+        self._localized = False
 
     @property
     def T_map_base(self) -> np.ndarray:
@@ -232,10 +234,12 @@ class LocalizationChain:
             change = se3.relative(T_sv_prior, res.T_target_source)
             dt_m = float(np.linalg.norm(change[:3, 3]))
             dr_deg = float(np.degrees(se3.rotation_angle(change[:3, :3])))
-            why = self.health.reason_rejected(ratio, eig, bool(res.converged), dt_m, dr_deg)
+            why = self.health.reason_rejected(
+                ratio, eig, bool(res.converged), dt_m, dr_deg, initializing=not self._localized
+            )
             # 4. accept or keep the prior
             if why is None:
-                accepted, reason = True, ""
+                accepted, reason, self._localized = True, "", True
                 T_trunk_prior = se3.inverse(T_sv_trunk) @ res.T_target_source
             else:
                 reason = why

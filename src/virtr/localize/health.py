@@ -45,6 +45,11 @@ class HealthConfig:
     """Reject a localization that moves the pose more than this from the odometry prior, m."""
     max_rotation_change_deg: float = 5.0
     """Reject a localization that turns the pose more than this from the prior, degrees."""
+    initial_translation_change_m: float = 2.0
+    """Until the first accepted localization the prior is only the operator's hint: accept
+    a correction up to this far from it, m."""
+    initial_rotation_change_deg: float = 30.0
+    """... and turning up to this much, degrees."""
     max_dead_reckoning_s: float = 5.0
     """Dead reckoning longer than this since the last accepted localization is 'lost', s."""
     max_dead_reckoning_m: float = 5.0
@@ -98,9 +103,16 @@ class HealthMonitor:
         converged: bool,
         translation_change_m: float,
         rotation_change_deg: float,
+        initializing: bool = False,
     ) -> str | None:
-        """Why a registration must not be accepted, or None when it may."""
+        """Why a registration must not be accepted, or None when it may.
+
+        ``initializing``: no localization was accepted yet, so the prior is only the start
+        hint and larger corrections are allowed.
+        """
         c = self.config
+        max_t = c.initial_translation_change_m if initializing else c.max_translation_change_m
+        max_r = c.initial_rotation_change_deg if initializing else c.max_rotation_change_deg
         if not converged:
             return "registration did not converge"
         if not matched_ratio > c.min_matched_ratio:
@@ -110,9 +122,9 @@ class HealthMonitor:
                 f"degenerate scene: smallest Hessian eigenvalue {min_eigenvalue:.3g} < "
                 f"{c.min_hessian_eigenvalue:.3g}"
             )
-        if translation_change_m > c.max_translation_change_m:
+        if translation_change_m > max_t:
             return f"jump of {translation_change_m:.2f} m from the prior"
-        if rotation_change_deg > c.max_rotation_change_deg:
+        if rotation_change_deg > max_r:
             return f"turn of {rotation_change_deg:.1f} deg from the prior"
         return None
 

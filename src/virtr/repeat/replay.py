@@ -2,22 +2,23 @@
 
 Recipe of :func:`replay_scans`:
 
-1. split the sequence: teach scans ``teach_every``-th from the first, repeat scans the others
-   (so the repeat runs along the taught path, as in T&R);
+1. split the sequence: every ``teach_every``-th scan from the first teaches (builds the map),
+   the others are held out (so the repeat runs along the taught path, as in T&R);
 2. teach: LiDAR odometry over the teach scans, anchored at the first teach scan's reference
    pose when there are reference poses (else identity); its clouds become the map, its path
    the teach path; path association writes a teach map (``graph.sqlite``) into ``out_dir``;
-3. repeat: the repeat estimator (odometry + localization chain) over the repeat scans, starting
-   at the first teach vertex;
-4. compare each repeat estimate with its reference pose (when given): translation and rotation
-   errors, median and 95th percentile.
+3. repeat: the repeat estimator (odometry + localization chain) drives the whole sequence
+   again at its own rate (odometry needs the scan rate the data was recorded at), starting at
+   the first teach vertex; the estimates of the held-out scans are kept;
+4. compare each held-out estimate with its reference pose (when given): translation and
+   rotation errors, median and 95th percentile.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,10 +28,21 @@ from virtr.core.config import config_to_dict
 from virtr.core.errors import InputError
 from virtr.core.types import Scan, TeachPath
 from virtr.graph.config import AssociationConfig
-from virtr.localize.odometry import LidarOdometry
+from virtr.localize.chain import ChainConfig
+from virtr.localize.odometry import LidarOdometry, OdometryConfig
 from virtr.localize.odometry_map import OdometryMap
 from virtr.localize.pipeline import EstimatorConfig, RepeatEstimator
+from virtr.localize.preprocess import PreprocessConfig
+from virtr.localize.registration import LTR_STAGES, IcpStage, RegistrationConfig
 from virtr.repeat.record import STATE_CODES
+
+_COARSE = (IcpStage(10, 3.0, 3.0, 2.0), *LTR_STAGES)
+_NO_BODY = PreprocessConfig(body_min_base_m=None, body_max_base_m=None, estimate_normals=False)
+RECORDED_ESTIMATOR = EstimatorConfig(
+    odometry=OdometryConfig(preprocess=_NO_BODY, registration=RegistrationConfig(stages=_COARSE)),
+    chain=ChainConfig(registration=RegistrationConfig(stages=_COARSE, max_source_points=1000)),
+)
+"""The estimator for recorded scans of unknown platforms and scan rates (hand-held, 2 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -39,8 +51,9 @@ class ReplayConfig:
 
     teach_every: int = 2
     """Every ``teach_every``-th scan (from the first) teaches; the others repeat."""
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
-    """Odometry and localization (the same as in the twin)."""
+    estimator: EstimatorConfig = field(default_factory=lambda: RECORDED_ESTIMATOR)
+    """Odometry and localization: the twin's, with no robot body to crop (the recording's
+    platform is unknown) and a coarse first ICP stage for large motions between scans."""
     association: AssociationConfig = field(
         default_factory=lambda: AssociationConfig(voxel_size_m=0.3, allow_empty_submaps=True)
     )
@@ -88,6 +101,14 @@ def _stats(name: str, e: np.ndarray) -> dict[str, float]:
     }
 
 
+def _with_period(odo: OdometryConfig, scans: list[Scan], idx: np.ndarray) -> OdometryConfig:
+    """The odometry config with the median period of the scans ``idx`` (s)."""
+    dt = np.diff([scans[i].stamp_ns for i in idx]) * 1e-9
+    if len(dt) == 0 or not np.all(dt > 0):
+        raise InputError("scan stamps must increase; sort the scans or give their stamps")
+    return replace(odo, scan_period_s=float(np.median(dt)))
+
+
 def replay_scans(
     scans: list[Scan],
     out_dir: str | os.PathLike[str],
@@ -123,9 +144,9 @@ def replay_scans(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
 
-    # 2. teach: odometry, map, teach map
+    # 2. teach: odometry, map, teach map (the odometry told the subsequence's scan period)
     T_world_map = np.eye(4) if ref is None else ref[teach_idx[0]]
-    odo = LidarOdometry(cfg.estimator.odometry, T_bl)
+    odo = LidarOdometry(_with_period(cfg.estimator.odometry, scans, teach_idx), T_bl)
     mapper = OdometryMap(cfg.map_voxel_m)
     T_teach, st_teach = [], []
     for i in teach_idx:
@@ -154,9 +175,16 @@ def replay_scans(
             np.stack([v.T_submapvertex_vertex for v in verts]),
             np.array([v.arc_length_m or 0.0 for v in verts]),
         )
-        est = RepeatEstimator(V, g.submap, T_bl, cfg.estimator)
+        every = np.arange(n)
+        ecfg = replace(cfg.estimator, odometry=_with_period(cfg.estimator.odometry, scans, every))
+        est = RepeatEstimator(V, g.submap, T_bl, ecfg)
         est.start(0)
-        outs = [est.process(scans[i]) for i in rep_idx]
+        held_out = set(rep_idx.tolist())
+        outs = []
+        for i in every:  # the repeat drives the whole sequence; the held-out scans are scored
+            o = est.process(scans[i])
+            if i in held_out:
+                outs.append(o)
     T_rep = np.stack([o.chain.T_map_base for o in outs])
     status = np.array([STATE_CODES[o.chain.state] for o in outs], dtype=np.int8)
 
