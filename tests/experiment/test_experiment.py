@@ -1,0 +1,103 @@
+"""The reduced experiment end to end (short route, light LiDAR), resume, and evaluate's checks."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+from virtr.cli.main import main
+from virtr.core.config import replace_checked
+from virtr.core.errors import DataError, InputError
+from virtr.evaluate.runs import evaluate_route
+from virtr.experiment.runner import ExperimentConfig, run_experiment
+from virtr.repeat.loop import RepeatConfig
+
+CFG = ExperimentConfig(
+    route_length_m=20.0,
+    repeats=(2,),
+    workers=2,
+    repeat=replace_checked(RepeatConfig(), lidar_preset="os1-64-512"),
+)
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("exp")
+    run_experiment(out, CFG)
+    return out
+
+
+def test_tables_report_and_targets(experiment: Path) -> None:
+    rows = json.loads((experiment / "evaluation" / "table_ii.json").read_text())["rows"]
+    by = {r["modality"]: r for r in rows}
+    assert set(by) == {"VirT&R", "LT&R"} and all(r["route"] == "parking" for r in rows)
+    assert by["VirT&R"]["meas_rmse_cm"] <= 15.0 and by["VirT&R"]["meas_max_cm"] <= 35.0
+    assert by["LT&R"]["meas_rmse_cm"] <= 8.0
+    t1 = json.loads((experiment / "evaluation" / "table_i.json").read_text())["rows"]
+    assert t1[0]["repeats"] == 4 and t1[0]["teach_distance_m"] == pytest.approx(20.0, abs=2.0)
+    html = (experiment / "evaluation" / "report.html").read_text()
+    assert "VirT&amp;R" in html and html.count("data:image/png;base64") >= 5
+    ev = json.loads((experiment / "evaluation" / "evaluation.json").read_text())
+    assert ev["routes"]["virtr"]["markers"] is not None
+    assert ev["routes"]["virtr"]["trust_gap_cm"] is not None
+
+
+def test_resume_skips_finished_stages(experiment: Path) -> None:
+    stages = (experiment / "parking" / "experiment.json").read_text()
+    t0 = time.perf_counter()
+    run_experiment(experiment, CFG)
+    assert time.perf_counter() - t0 < 60  # nothing but the evaluation is redone
+    assert (experiment / "parking" / "experiment.json").read_text() == stages
+
+
+def test_evaluate_refuses_mixed_or_partial_runs(experiment: Path, tmp_path: Path) -> None:
+    site = tmp_path / "site"
+    shutil.copytree(experiment / "parking", site)
+    # a run of another route in this route's folder
+    shutil.copytree(site / "runs" / "ltr" / "repeat-001", site / "runs" / "virtr" / "repeat-009")
+    with pytest.raises(DataError, match="belongs to route 'ltr'"):
+        evaluate_route(site, "virtr")
+    shutil.rmtree(site / "runs" / "virtr" / "repeat-009")
+    (site / "runs" / "virtr" / "repeat-002" / "log.npz").unlink()
+    with pytest.raises(DataError, match="partial"):
+        evaluate_route(site, "virtr")
+    with pytest.raises(DataError, match="no teach path"):
+        evaluate_route(site, "nope")
+    shutil.rmtree(site / "runs" / "ltr")
+    with pytest.raises(DataError, match="no runs"):
+        evaluate_route(site, "ltr")
+    assert main(["evaluate", "--site", str(site), "--route", "virtr"]) == 2
+
+
+def test_markers_required_but_absent(experiment: Path, tmp_path: Path) -> None:
+    site = tmp_path / "site"
+    shutil.copytree(experiment / "parking", site)
+    meta = json.loads((site / "truth" / "world.json").read_text())
+    meta["markers"] = []
+    (site / "truth" / "world.json").write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="no ground markings"):
+        evaluate_route(site, "ltr", require_markers=True)
+
+
+def test_cli_evaluate_labels(experiment: Path, capsys) -> None:
+    out = experiment / "eval2"
+    rc = main(
+        [
+            "evaluate",
+            "--site",
+            str(experiment / "parking"),
+            "--route",
+            "virtr=P",
+            "--route",
+            "ltr=P",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "VirT&R" in text and "LT&R" in text and (out / "report.html").is_file()
