@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from datasets import have_pair, load_small_gicp_pair
@@ -129,19 +131,19 @@ def test_bad_inputs_and_configs_raise():
 
 needs_pair = pytest.mark.skipif(not have_pair(), reason="small_gicp pair not in ../shared/data")
 
-# The reference transform is given to about +-2 cm; its rotation is not good to 0.2 deg: every
-# engine (ours, small_gicp's GICP and VGICP, at several resolutions and kernels) lands 0.12-0.3
-# deg from it, nearly all in roll, while they agree with each other to ~0.1 deg. All engines are
-# held to 2 cm and 0.25 deg (measured: point_to_plane 0.6 cm / 0.19-0.21 deg, gicp 0.6 cm /
-# 0.17 deg, vgicp 1.3 cm / 0.12 deg).
-PAIR_TOL_M, PAIR_TOL_DEG = 0.02, 0.25
+# The reference transform is given to about +-2 cm. With both scans at the frame voxel (0.3 m)
+# every engine lands 0.12-0.3 deg from it, nearly all in roll; with the target at a map's
+# density (0.15 m voxels, normals from that) point-to-plane lands within 0.1 deg (measured 0.8
+# cm / 0.10 deg from identity). Held to the 2 cm and 0.2 deg.
+PAIR_TOL_M, PAIR_TOL_DEG = 0.02, 0.2
+TARGET_VOXEL_M = 0.15
 
 
 @pytest.fixture(scope="module")
 def pair():
     source, target, T_ref = load_small_gicp_pair()
     cs = preprocess(source, np.eye(4), NO_BODY)
-    ct = preprocess(target, np.eye(4), NO_BODY)
+    ct = preprocess(target, np.eye(4), replace(NO_BODY, voxel_size_m=TARGET_VOXEL_M))
     return cs, make_target(ct.points_m, ct.normals, ct.planarity), T_ref
 
 
