@@ -101,3 +101,14 @@ def test_cli_evaluate_labels(experiment: Path, capsys) -> None:
     assert rc == 0
     text = capsys.readouterr().out
     assert "VirT&R" in text and "LT&R" in text and (out / "report.html").is_file()
+
+
+def test_weak_localization_stretches() -> None:
+    import numpy as np
+
+    from virtr.evaluate.runs import weak_stretches_m
+
+    status = np.array([0, 1, 1, 1, 0, 0, 2, 2, 0, 1, 1, 1, 1])
+    s = np.arange(len(status)) * 0.3
+    assert weak_stretches_m(status, s) == [(0.3, 0.9), (2.7, 3.6)]
+    assert weak_stretches_m(np.zeros(5, int), s[:5]) == []

@@ -119,13 +119,17 @@ def write_evaluation(
         "world. The gap between them says how far to trust the robot's own estimate.",
     ]
     for ev in evaluations:
-        bad = {k: v for k, v in ev.health.items() if not v["completed"] or v["lost_scans"]}
-        for k, v in bad.items():
+        for k, v in ev.health.items():
+            if v["completed"] and not v["lost_scans"] and not v["weak_localization_m"]:
+                continue
+            where = ", ".join(f"{a:.0f}-{b:.0f} m" for a, b in v["weak_localization_m"])
             notes.append(
-                f"{ev.route} {k}: {'completed' if v['completed'] else 'NOT completed'}"
-                f" ({v['stop_reason'] or 'ok'}), localized "
-                f"{v['localized_fraction'] * 100:.0f} % of scans, "
-                f"{v['lost_scans']} scans lost"
+                f"{ev.modality} {ev.label} {k}: "
+                f"{'completed' if v['completed'] else 'NOT completed'}"
+                f" ({v['stop_reason'] or 'no stop'}); localized "
+                f"{v['localized_fraction'] * 100:.0f} % of scans, {v['lost_scans']} lost"
+                + (f"; weak localization (no accepted registration) along {where}" if where else "")
+                + (f"; why: {v['localization_rejected']}" if v["localization_rejected"] else "")
             )
     return write_report(
         out / "report.html", title or "virtr evaluation", (t2, t1), figures, notes=notes

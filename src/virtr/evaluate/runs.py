@@ -41,6 +41,7 @@ class RunData:
     T_map_base_est: np.ndarray
     T_world_base_true: np.ndarray | None
     status: np.ndarray
+    arc_length_m: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,7 @@ def load_run(run_dir: str | os.PathLike[str], route: str) -> RunData:
             est = z["T_map_base_est"]
             true = z.get("T_world_base_true")
             status = z["status"]
+            arc = z["arc_length_m"].astype(np.float64)
     except (OSError, ValueError, KeyError) as exc:
         raise DataError(f"run {d} is unreadable ({exc}); delete it or re-run") from None
     if summary.get("route") != route:
@@ -101,7 +103,31 @@ def load_run(run_dir: str | os.PathLike[str], route: str) -> RunData:
         )
     if len(est) == 0:
         raise DataError(f"run {d} has an empty log")
-    return RunData(d.name, summary, est, true, status)
+    return RunData(d.name, summary, est, true, status, arc)
+
+
+def weak_stretches_m(
+    status: np.ndarray, arc_length_m: np.ndarray, min_length_m: float = 0.5
+) -> list[tuple[float, float]]:
+    """(start, end) teach arc lengths, m, of the stretches driven without an accepted
+    localization (dead reckoning or lost), merged, at least ``min_length_m`` long."""
+    weak = np.asarray(status) != 0
+    out: list[tuple[float, float]] = []
+    k, n = 0, len(weak)
+    while k < n:
+        if not weak[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < n and weak[j + 1]:
+            j += 1
+        a, b = float(arc_length_m[k]), float(arc_length_m[j])
+        if out and a - out[-1][1] < min_length_m:
+            out[-1] = (out[-1][0], b)
+        else:
+            out.append((a, b))
+        k = j + 1
+    return [(round(a, 1), round(b, 1)) for a, b in out if b - a >= min_length_m]
 
 
 def _teach_path(site: Path, route: str) -> tuple[np.ndarray, str, dict]:
@@ -206,6 +232,8 @@ def evaluate_route(
             "localized_fraction": float(np.mean(r.status == 0)),
             "lost_scans": int(np.sum(r.status == 2)),
             "dead_reckoning_scans": int(np.sum(r.status == 1)),
+            "weak_localization_m": weak_stretches_m(r.status, r.arc_length_m),
+            "localization_rejected": r.summary.get("localization_rejected", {}),
         }
         for r in runs
     }
