@@ -95,10 +95,14 @@ class ChainConfig:
     search_back: int = 10
     """... and this many behind it."""
     registration: RegistrationConfig = field(
-        default_factory=lambda: RegistrationConfig(max_source_points=1000)
+        default_factory=lambda: RegistrationConfig(
+            max_source_points=1000, translation_tol_m=3e-3, rotation_tol_rad=3e-3
+        )
     )
-    """Registration of the live scan to the trunk's submap (starting from the odometry prior,
-    1000 scan points pin the pose as well as 2000 at half the cost)."""
+    """Registration of the live scan to the trunk's submap. From the odometry prior 1000 scan
+    points pin the pose as well as 2000 at half the cost; it has converged once an update is
+    below 3 mm / 3 mrad (against a reconstruction's sparse, noisy submap the last millimetres
+    wander and a tighter test refuses good localizations)."""
     health: HealthConfig = field(default_factory=HealthConfig)
     """Acceptance thresholds and dead-reckoning limits."""
     target_cache: int = 4

@@ -75,6 +75,10 @@ class OdometryConfig:
     min_inlier_fraction_of_recent: float = 0.85
     """... and so is one whose inlier ratio falls below this fraction of their median (a wrong
     minimum fits fewer points: 0.5-0.7 of the usual on the BALM data, good ones 0.95-1)."""
+    rebaseline_after: int = 3
+    """After this many registrations in a row refused only for a residual or inlier ratio
+    far from the recent ones (the scene changed, e.g. from open ground to buildings), accept a
+    converged, well-matched one and restart that history."""
     rmse_history: int = 10
     """Accepted sweeps in those medians."""
     fallback_priors: bool = True
@@ -168,6 +172,7 @@ class LidarOdometry:
         self._received_ns: int | None = None  # last sweep received
         self._first_stamp = 0
         self._history: deque[tuple[float, float]] = deque(maxlen=self.config.rmse_history)
+        self._relative_refusals = 0
 
     @property
     def T_odom_base(self) -> np.ndarray:
@@ -254,9 +259,14 @@ class LidarOdometry:
             result, why = self._register(cloud, target, t_ref, T_pred)
             if why is not None:
                 clock.lap("register")
+                if "wrong minimum" in why:
+                    self._relative_refusals += 1
                 why = f"registration not accepted: {why}; pose predicted"
                 return self._reject(T_pred, stamp, why, clock, cloud, result, tau)
             T = result.T_target_source
+            if self._relative_refusals >= cfg.rebaseline_after:
+                self._history.clear()  # accepted on absolute checks only: a new baseline
+            self._relative_refusals = 0
             self._history.append((result.rmse_m, result.inlier_ratio))
         clock.lap("register")
 
@@ -330,7 +340,7 @@ class LidarOdometry:
             return f"matched ratio {res.matched_ratio:.2f} < {cfg.min_matched_ratio:.2f}"
         if res.inlier_ratio < cfg.min_inlier_ratio:
             return f"inlier ratio {res.inlier_ratio:.2f} < {cfg.min_inlier_ratio:.2f}"
-        if len(self._history) >= 3:
+        if len(self._history) >= 3 and self._relative_refusals < cfg.rebaseline_after:
             rmse, inliers = np.median(np.asarray(self._history), axis=0)
             if res.rmse_m > cfg.max_rmse_ratio * rmse:
                 return (

@@ -218,13 +218,17 @@ def run_repeat(
                 out = estimator.process(scan)
                 est = out.chain
                 if not est.accepted:
-                    rejected[re.sub(r"[-+]?\d[\d.e+-]*", "#", est.reason)] += 1
+                    why = est.reason if out.odometry_ok else f"odometry: {out.odometry_reason}"
+                    rejected[re.sub(r"[-+]?\d[\d.e+-]*", "#", why)[:120]] += 1
                 # the estimate is at the scan's stamp: extrapolate it to now for the controller
                 lag_s = min(max(robot.time_s - scan.stamp_ns * 1e-9, 0.0), cfg.max_scan_gap_s)
                 T_now = est.T_map_base @ se3.exp(out.twist_base * lag_s)
                 x, y, yaw = T_now[0, 3], T_now[1, 3], se3.yaw_of(T_now)
                 cmd = tracker.update(np.array([x, y, yaw], dtype=np.float64))
-                decision = supervisor.update(robot.time_s, est.state, cmd.lateral_error_m, cmd.ok)
+                # without odometry the estimate only extrapolates: the supervisor counts it as
+                # lost (it stops the robot after its limit) rather than trust it
+                state = est.state if out.odometry_ok else "lost"
+                decision = supervisor.update(robot.time_s, state, cmd.lateral_error_m, cmd.ok)
                 v, w = supervisor.filter((cmd.v_mps, cmd.omega_radps))
                 lat_err, solver_ok = cmd.lateral_error_m, cmd.ok
                 log.append(
