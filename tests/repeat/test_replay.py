@@ -77,3 +77,34 @@ def test_cli_replay_from_a_folder_and_from_a_bag(tmp_path: Path, capsys) -> None
     assert rc == 0
     s = json.loads((tmp_path / "from_bag" / "summary.json").read_text())["figures"]
     assert s["repeat_scans"] == 20 and s["localized_fraction"] >= 0.9
+
+
+def test_lidar_teach_from_recorded_scans(tmp_path: Path) -> None:
+    from virtr.graph.store import GraphStore
+
+    site = tmp_path / "site"
+    site.mkdir()
+    rc = main(
+        [
+            "teach",
+            "--lidar",
+            "--scans",
+            str(BALM),
+            "--site",
+            str(site),
+            "--route",
+            "balm",
+            "--start",
+            "10",
+            "5",
+            "90",
+        ]
+    )
+    assert rc == 0
+    with GraphStore.open(site / "routes" / "balm" / "graph.sqlite") as g:
+        assert g.metadata["map_source"] == "lidar"
+        v = g.vertices("teach")
+        np.testing.assert_allclose(v[0].T_map_vertex[:2, 3], [10.0, 5.0], atol=1e-9)
+        assert len(v) > 30 and g.counts()["submaps"] > 5
+    s = json.loads((site / "routes" / "balm" / "summary.json").read_text())["figures"]
+    assert s["length_m"] == pytest.approx(17.3, abs=1.0)  # the reference path is 17.35 m

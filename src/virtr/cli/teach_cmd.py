@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from virtr.cli.common import non_negative_float, positive_float, write_summary
@@ -69,6 +70,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--lidar-preset", default="os1-128", help="LiDAR model for --lidar (virtr sim drive --help)"
     )
     p.add_argument(
+        "--scans",
+        type=Path,
+        default=None,
+        help="with --lidar: teach from a recorded drive instead of the twin (ROS 2 bag of "
+        "PointCloud2, or a folder of PCD/PLY/LAS scans)",
+    )
+    p.add_argument("--topic", default="/ouster/points", help="PointCloud2 topic for --scans")
+    p.add_argument(
+        "--start",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "YAW_DEG"),
+        help="with --scans: the drive's start pose in the site frame (default: the origin)",
+    )
+    p.add_argument(
         "--force",
         action="store_true",
         help="save even if the traversability check fails (problems become warnings)",
@@ -118,10 +135,40 @@ def run_teach(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_scan_teach(args: argparse.Namespace, cfg: object) -> int:
+    import numpy as np
+
+    from virtr.core.se3 import pose_from_xyz_yaw
+    from virtr.io.scan_sequence import read_bag_scans, read_scan_folder
+    from virtr.teach.lidar_teach import teach_route_from_scans
+
+    src: Path = args.scans
+    is_bag = src.is_file() or (src / "metadata.yaml").is_file()
+    scans = read_bag_scans(src, args.topic) if is_bag else read_scan_folder(src)
+    T0 = None
+    if args.start is not None:
+        x, y, yaw = args.start
+        T0 = pose_from_xyz_yaw(x, y, 0.0, np.radians(yaw))
+    f = teach_route_from_scans(args.site, args.route, scans, T_map_start=T0, config=cfg)  # type: ignore[arg-type]
+    from virtr.teach.pilot import route_dir
+
+    write_summary(route_dir(args.site, args.route), "teach", f, cfg)
+    tm = f["teach_map"]
+    print(
+        f"LT&R-taught route '{args.route}' from {len(scans)} recorded scans: {f['length_m']:.1f}"
+        f" m; teach map {tm['num_vertices']} vertices, {tm['num_submaps']} submaps"
+    )
+    return 0
+
+
 def _run_lidar_teach(args: argparse.Namespace, pilot: object) -> int:
     from virtr.teach.lidar_teach import LidarTeachConfig, teach_route_lidar
 
     cfg = LidarTeachConfig(pilot=pilot, lidar_preset=args.lidar_preset)  # type: ignore[arg-type]
+    if args.scans is not None:  # a recorded drive: the recorded-scan odometry (no body crop)
+        from virtr.repeat.replay import RECORDED_ESTIMATOR
+
+        return _run_scan_teach(args, dataclasses.replace(cfg, odometry=RECORDED_ESTIMATOR.odometry))
     result = teach_route_lidar(
         args.site, args.route, waypoints=args.waypoints, config=cfg, latlon=args.latlon
     )

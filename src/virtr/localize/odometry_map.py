@@ -66,3 +66,35 @@ class OdometryMap:
         """(M, 3) float64 map points in the map frame, metres."""
         self._flush()
         return self._map.copy()
+
+
+def map_from_scans(
+    scans: list,
+    odometry: object,
+    voxel_size_m: float = 0.1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run a LiDAR odometry over recorded scans and accumulate its map.
+
+    Args:
+        scans: :class:`~virtr.core.types.Scan` objects in time order (points in the LiDAR
+            frame; per-point times are used for deskewing when present).
+        odometry: a fresh :class:`~virtr.localize.odometry.LidarOdometry`.
+        voxel_size_m: voxel of the map, metres.
+
+    Returns:
+        (stamps_ns (K,), T_odom_base (K, 4, 4), map points (M, 3) in the odom frame).
+
+    Raises:
+        InputError: a scan the odometry could not use (the map would have a hole or a seam).
+    """
+    mapper = OdometryMap(voxel_size_m)
+    stamps, poses = [], []
+    for k, s in enumerate(scans):
+        times = s.time_offset_s if np.any(s.time_offset_s) else None
+        r = odometry.register_scan(s.points_lidar_m, s.stamp_ns, times)  # type: ignore[attr-defined]
+        if not r.ok:
+            raise InputError(f"scan {k}: odometry failed ({r.reason}); cannot map")
+        stamps.append(s.stamp_ns)
+        poses.append(r.T_odom_base)
+        mapper.add(r.cloud.points_m, r.T_odom_base)
+    return np.asarray(stamps, np.int64), np.stack(poses), mapper.points_map_m()

@@ -30,7 +30,7 @@ from virtr.core.types import Scan, TeachPath
 from virtr.graph.config import AssociationConfig
 from virtr.localize.chain import ChainConfig
 from virtr.localize.odometry import LidarOdometry, OdometryConfig
-from virtr.localize.odometry_map import OdometryMap
+from virtr.localize.odometry_map import map_from_scans
 from virtr.localize.pipeline import EstimatorConfig, RepeatEstimator
 from virtr.localize.preprocess import PreprocessConfig
 from virtr.localize.registration import LTR_STAGES, IcpStage, RegistrationConfig
@@ -147,17 +147,8 @@ def replay_scans(
     # 2. teach: odometry, map, teach map (the odometry told the subsequence's scan period)
     T_world_map = np.eye(4) if ref is None else ref[teach_idx[0]]
     odo = LidarOdometry(_with_period(cfg.estimator.odometry, scans, teach_idx), T_bl)
-    mapper = OdometryMap(cfg.map_voxel_m)
-    T_teach, st_teach = [], []
-    for i in teach_idx:
-        r = odo.register_scan(scans[i].points_lidar_m, scans[i].stamp_ns, None)
-        if not r.ok:
-            raise InputError(f"teach scan {i}: odometry failed ({r.reason}); cannot map")
-        T_teach.append(r.T_odom_base)
-        st_teach.append(scans[i].stamp_ns)
-        mapper.add(r.cloud.points_m, r.T_odom_base)
-    teach = TeachPath(np.asarray(st_teach, np.int64), np.stack(T_teach))
-    cloud = mapper.points_map_m()
+    stamps_t, T_teach, cloud = map_from_scans([scans[i] for i in teach_idx], odo, cfg.map_voxel_m)
+    teach = TeachPath(stamps_t, T_teach)
     write_cloud_ply(out / "teach_map.ply", cloud.astype(np.float32))
     db = out / "graph.sqlite"
     build_teach_map(

@@ -17,6 +17,7 @@ map lives in the site's frame like a virtual teach map. Recipe of :func:`teach_r
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass, field
@@ -184,3 +185,66 @@ def teach_route_lidar(
     )
     figures["teach_map"] = report.to_dict()
     return LidarTeachResult(out, teach, true, figures, files)
+
+
+def teach_route_from_scans(
+    site_dir: str | os.PathLike[str],
+    route_name: str,
+    scans: list,
+    T_base_lidar: np.ndarray | None = None,
+    T_map_start: np.ndarray | None = None,
+    config: LidarTeachConfig | None = None,
+) -> dict:
+    """LT&R teach from recorded scans (a drive on the real site): teach path, map, teach map.
+
+    Args:
+        scans: the drive's :class:`~virtr.core.types.Scan` objects in time order.
+        T_base_lidar: (4, 4) LiDAR mounting (identity: the path is the LiDAR's).
+        T_map_start: (4, 4) the first scan's base pose in the site frame (surveyed start);
+            identity puts the route's start at the site origin.
+
+    Returns:
+        JSON-ready figures (length, scans, map points, teach map report).
+    """
+    from virtr.graph.association import build_teach_map
+    from virtr.graph.routes import route_graph_path
+    from virtr.io.atomic import sha256_file
+    from virtr.io.ply import write_cloud_ply
+    from virtr.io.site import site_geo_origin_or_none
+    from virtr.localize.odometry_map import map_from_scans
+    from virtr.teach.pathfile import write_teach_path
+
+    cfg = config or LidarTeachConfig()
+    site = Path(site_dir)
+    out = route_dir(site, route_name)
+    T0 = np.eye(4) if T_map_start is None else se3.validate_pose(T_map_start, "T_map_start")
+    T_bl = np.eye(4) if T_base_lidar is None else T_base_lidar
+    dt = np.diff([s.stamp_ns for s in scans]) * 1e-9
+    period = float(np.median(dt)) if len(dt) else 0.1
+    odo = LidarOdometry(dataclasses.replace(cfg.odometry, scan_period_s=period), T_bl)
+    stamps, T_odom, cloud_odom = map_from_scans(scans, odo, cfg.map_voxel_m)
+    teach = TeachPath(stamps, T0 @ T_odom)
+    cloud = cloud_odom @ T0[:3, :3].T + T0[:3, 3]
+    length = float(np.linalg.norm(np.diff(teach.xy_m, axis=0), axis=1).sum())
+    figures: dict = {"length_m": length, "num_scans": len(scans), "map_points": len(cloud)}
+    prov = {
+        "created_by": "virtr.teach.teach_route_from_scans",
+        "map_source": "lidar",
+        "config": config_to_dict(cfg),
+        "figures": figures,
+    }
+    write_teach_path(out / "teach_path.csv", teach, site=site.name, provenance=prov)
+    write_cloud_ply(out / "lidar_map.ply", cloud.astype(np.float32))
+    origin = site_geo_origin_or_none(site)
+    report = build_teach_map(
+        teach,
+        cloud,
+        route_graph_path(site, route_name),
+        cfg.association,
+        cloud_sha256=sha256_file(out / "lidar_map.ply"),
+        site=site.name,
+        route=route_name,
+        metadata={"map_source": "lidar", **({"geo_origin": origin} if origin else {})},
+    )
+    figures["teach_map"] = report.to_dict()
+    return figures
