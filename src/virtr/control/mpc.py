@@ -49,8 +49,11 @@ class MpcConfig:
     """Q on the path-frame error (along-track [1/m^2], cross-track [1/m^2], heading [1/rad^2])."""
     input_weights: tuple[float, float] = (1.0, 1.0)
     """R on (v - v_ref [s^2/m^2], omega - omega_ref [s^2/rad^2])."""
-    input_rate_weights: tuple[float, float] = (0.1, 0.1)
-    """W on the change of (v, omega) between steps (the first step against ``u_prev``)."""
+    input_rate_weights: tuple[float, float] = (1.0, 10.0)
+    """W on the change of (v, omega) between steps (the first step against ``u_prev``). Not a
+    published value: with the paper's Q and R alone the MPC answers centimetres of estimate
+    noise with full-rate turns, whose yaw-rate swings spoil the LiDAR deskew and so the next
+    estimate (a loop that went unstable in the twin); (1, 10) damps it."""
     terminal_weight_factor: float = 1.0
     """Multiplier of Q on the last predicted error e_H (1 = no special terminal cost)."""
     max_speed_mps: float = 1.5
