@@ -133,14 +133,7 @@ def main() -> None:
         path = TeachPath(np.array([s.stamp_ns for s in teach_scans]), np.stack(T_teach))
         build_teach_map(path, mapper.points_map_m(), db, AssociationConfig(voxel_size_m=0.3))
         with GraphStore.open(db) as g:
-            vs = g.vertices("teach")
-            V = TeachVertices(
-                np.array([v.id for v in vs]),
-                np.stack([v.T_map_vertex for v in vs]),
-                np.array([v.submap_vertex_id for v in vs]),
-                np.stack([v.T_submapvertex_vertex for v in vs]),
-                np.array([v.arc_length_m for v in vs]),
-            )
+            V = TeachVertices.from_vertices(g.vertices("teach"))
             est = RepeatEstimator(V, g.submap, T_bl)
             est.start(0, se3.relative(V.T_map_vertex[0], rep_true[0]))
             outs = [est.process(s) for s in rep_scans]

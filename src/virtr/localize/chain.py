@@ -16,7 +16,7 @@ Only the teach map (vertices, submaps) and the live scans come in: no truth.
 
 Example:
     >>> import numpy as np
-    >>> from virtr.core.types import Submap
+    >>> from virtr.core.types import Submap, Vertex
     >>> g = np.mgrid[-10:10:0.5, -10:10:0.5].reshape(2, -1).T
     >>> pts = np.column_stack([g, np.zeros(len(g))])  # flat ground only: degenerate
     >>> walls = np.concatenate([[[x, 8.0, z], [8.0, x, z]] for x in np.arange(-8, 8, 0.25)
@@ -44,7 +44,7 @@ import numpy as np
 
 from virtr.core import se3
 from virtr.core.errors import InputError
-from virtr.core.types import Submap
+from virtr.core.types import Submap, Vertex
 from virtr.localize.health import DEAD_RECKONING, LOST, HealthConfig, HealthMonitor
 from virtr.localize.registration import RegistrationConfig, make_target, register
 
@@ -76,6 +76,19 @@ class TeachVertices:
             raise InputError(f"TeachVertices needs N >= 1 ids and (N, 4, 4) poses, got {n}")
         if len(self.submap_ids) != n or np.shape(self.T_submap_vertex) != (n, 4, 4):
             raise InputError("TeachVertices: one submap id and link pose per vertex")
+
+    @classmethod
+    def from_vertices(cls, vertices: list[Vertex]) -> TeachVertices:
+        """From a route's teach vertices (``GraphStore.vertices("teach")``), in path order."""
+        if not vertices or any(v.submap_vertex_id is None for v in vertices):
+            raise InputError("TeachVertices need teach vertices that all link to a submap")
+        return cls(
+            np.array([v.id for v in vertices], dtype=np.int64),
+            np.stack([v.T_map_vertex for v in vertices]),
+            np.array([v.submap_vertex_id for v in vertices], dtype=np.int64),
+            np.stack([v.T_submapvertex_vertex for v in vertices]),
+            np.array([v.arc_length_m or 0.0 for v in vertices]),
+        )
 
     @classmethod
     def straight(cls, T_map_vertex: np.ndarray, submap_index: np.ndarray) -> TeachVertices:

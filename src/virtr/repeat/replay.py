@@ -158,14 +158,7 @@ def replay_scans(
 
     # 3. repeat: localize the other scans
     with GraphStore.open(db) as g:
-        verts = g.vertices("teach")
-        V = TeachVertices(
-            np.array([v.id for v in verts]),
-            np.stack([v.T_map_vertex for v in verts]),
-            np.array([v.submap_vertex_id for v in verts]),
-            np.stack([v.T_submapvertex_vertex for v in verts]),
-            np.array([v.arc_length_m or 0.0 for v in verts]),
-        )
+        V = TeachVertices.from_vertices(g.vertices("teach"))
         every = np.arange(n)
         ecfg = replace(cfg.estimator, odometry=_with_period(cfg.estimator.odometry, scans, every))
         est = RepeatEstimator(V, g.submap, T_bl, ecfg)

@@ -89,12 +89,7 @@ def open_teach_map(site_dir: str | os.PathLike[str], route: str) -> TeachMap:
         vertices = store.vertices("teach")
         if len(vertices) < 2:
             raise DataError(f"teach map {db} has {len(vertices)} teach vertices; rebuild it")
-        T = np.stack([v.T_map_vertex for v in vertices])
-        sv = np.array([v.submap_vertex_id for v in vertices], dtype=np.int64)
-        Tsv = np.stack([v.T_submapvertex_vertex for v in vertices])
-        s = np.array([v.arc_length_m or 0.0 for v in vertices])
-        ids = np.array([v.id for v in vertices], dtype=np.int64)
-        return TeachMap(store, TeachVertices(ids, T, sv, Tsv, s), meta)
+        return TeachMap(store, TeachVertices.from_vertices(vertices), meta)
     except BaseException:
         store.close()
         raise
