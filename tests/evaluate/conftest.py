@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shared_data import SHARED_DATA
+
 sys.path.insert(0, str(Path(__file__).parent))  # for evaluate_synth
 
-EVO_DATA = (
-    Path(__file__).resolve().parents[3] / "shared" / "data" / "trajectories" / "evo_test_data"
-)
+EVO_DATA = SHARED_DATA / "trajectories" / "evo_test_data"
 
 
 @pytest.fixture(scope="session")

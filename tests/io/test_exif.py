@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from shared_data import SHARED_DATA
 from virtr.core.errors import DataError
 from virtr.io.exif import read_focal, read_gps, write_jpeg
 
-SENECA = Path(__file__).resolve().parents[3] / "shared" / "data" / "aerial" / "seneca" / "images"
+SENECA = SHARED_DATA / "aerial" / "seneca" / "images"
 
 
 def _image(seed: int = 0) -> np.ndarray:

@@ -7,12 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shared_data import SHARED_DATA
 from virtr.core.errors import DataError
 from virtr.io.scan_sequence import read_bag_scans, read_pose_blocks, read_scan_folder, scan_files
 
-BALM = Path(__file__).resolve().parents[3] / "shared" / "data" / "lidar" / "balm_realworld"
+BALM = SHARED_DATA / "lidar" / "balm_realworld"
 
 
+@pytest.mark.skipif(not BALM.is_dir(), reason="BALM scans not in ../shared/data")
 def test_pose_blocks_of_balm() -> None:
     stamps, T = read_pose_blocks(BALM / "alidarPose.csv")
     assert T.shape == (177, 4, 4)

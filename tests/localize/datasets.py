@@ -11,11 +11,12 @@ poses of ``alidarPose.csv`` to millimetres, so those poses are ``T_world_lidar``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-DATA_DIR = Path(__file__).resolve().parents[3] / "shared" / "data" / "lidar"
+from shared_data import SHARED_DATA
+
+DATA_DIR = SHARED_DATA / "lidar"
 PAIR_DIR = DATA_DIR / "small_gicp_pair"
 BALM_DIR = DATA_DIR / "balm_realworld"
 BALM_FIRST, BALM_LAST = 30, 69

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-SENECA = Path(__file__).resolve().parents[3] / "shared" / "data" / "aerial" / "seneca" / "images"
-if not SENECA.is_dir():
-    SENECA = Path("/work/shared/data/aerial/seneca/images")
+from shared_data import SHARED_DATA
+
+SENECA = SHARED_DATA / "aerial" / "seneca" / "images"
 
 needs_seneca = pytest.mark.skipif(not SENECA.is_dir(), reason="shared Seneca photos not found")
 

@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shared_data import SHARED_DATA
 from virtr.cli.main import main
 from virtr.core.errors import InputError
 from virtr.io.scan_sequence import poses_for_files, read_pose_blocks, read_scan_folder, scan_files
 from virtr.repeat.replay import ReplayConfig, replay_scans
 
-BALM = Path(__file__).resolve().parents[3] / "shared" / "data" / "lidar" / "balm_realworld"
+BALM = SHARED_DATA / "lidar" / "balm_realworld"
 pytestmark = pytest.mark.skipif(not BALM.is_dir(), reason="BALM scans not in ../shared/data")
 
 
