@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from conftest import SENECA, copy_photos, needs_seneca
 
+from conftest import SENECA, copy_photos, needs_seneca
 from virtr.reconstruct import SfmConfig, run_sfm
 from virtr.reconstruct.mvs import MvsConfig, run_mvs
 

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from conftest import copy_photos, needs_seneca
 from PIL import Image
 
+from conftest import copy_photos, needs_seneca
 from virtr.core.errors import DataError, InputError
 from virtr.reconstruct import SfmConfig, choose_matcher, run_sfm
 

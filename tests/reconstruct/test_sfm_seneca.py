@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-from conftest import SENECA, copy_photos, needs_seneca
 
+from conftest import SENECA, copy_photos, needs_seneca
 from virtr.reconstruct import SfmConfig, run_sfm
 
 pytestmark = needs_seneca
