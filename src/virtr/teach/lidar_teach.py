@@ -53,6 +53,9 @@ class LidarTeachConfig:
     """Voxel of the accumulated odometry map cloud, metres."""
     control_rate_hz: float = 20.0
     """Pilot command rate, Hz."""
+    max_refused_in_a_row: int = 10
+    """Sweeps the odometry may refuse in a row (each is left out of the map) before the teach
+    is aborted (1 s at 10 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,7 @@ def teach_route_lidar(
     follower = PurePursuit(planned, fcfg)
     dt = 1.0 / cfg.control_rate_hz
     max_t = pc.max_duration_s or (follower.length_m / 0.3 + 60.0)
-    stamps, T_est, T_true, failures = [], [], [], 0
+    stamps, T_est, T_true, failures, in_a_row = [], [], [], 0, 0
     mapper = OdometryMap(cfg.map_voxel_m)
     wall0 = time.perf_counter()
     while robot.time_s < max_t and not follower.done:
@@ -121,11 +124,16 @@ def teach_route_lidar(
         v, w = follower.command(T[0, 3], T[1, 3], float(se3.yaw_of(T)))
         for scan in robot.step(v, w, dt):
             res = odometry.register_scan(scan.points_lidar_m, scan.stamp_ns, scan.time_offset_s)
-            if not res.ok:
+            if not res.ok:  # a refused sweep is left out of the map; many in a row abort
                 failures += 1
-                if failures > 5:
-                    raise SimulationError(f"LT&R teach: odometry failed: {res.reason}")
+                in_a_row += 1
+                if in_a_row > cfg.max_refused_in_a_row:
+                    raise SimulationError(
+                        f"LT&R teach: the odometry refused {in_a_row} sweeps in a row at "
+                        f"t = {robot.time_s:.1f} s, last: {res.reason}"
+                    )
                 continue
+            in_a_row = 0
             T_map_base = T_map_odom @ res.T_odom_base
             stamps.append(scan.stamp_ns)
             T_est.append(T_map_base)
