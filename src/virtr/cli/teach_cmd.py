@@ -139,12 +139,10 @@ def _run_scan_teach(args: argparse.Namespace, cfg: object) -> int:
     import numpy as np
 
     from virtr.core.se3 import pose_from_xyz_yaw
-    from virtr.io.scan_sequence import read_bag_scans, read_scan_folder
+    from virtr.io.scan_sequence import read_scans
     from virtr.teach.lidar_teach import teach_route_from_scans
 
-    src: Path = args.scans
-    is_bag = src.is_file() or (src / "metadata.yaml").is_file()
-    scans = read_bag_scans(src, args.topic) if is_bag else read_scan_folder(src)
+    scans = read_scans(args.scans, args.topic)
     T0 = None
     if args.start is not None:
         x, y, yaw = args.start

@@ -124,3 +124,11 @@ def poses_for_files(
     if len(T) < len(files):
         raise DataError(f"{len(T)} reference poses for {len(files)} scans")
     return stamps_ns[: len(files)], T[: len(files)]
+
+
+def read_scans(source: str | os.PathLike[str], topic: str = "/ouster/points") -> list[Scan]:
+    """Scans of a ROS 2 bag (a bag file, or a folder with ``metadata.yaml``; ``topic``) or of
+    a folder of cloud files."""
+    src = Path(source)
+    is_bag = src.is_file() or (src / "metadata.yaml").is_file()
+    return read_bag_scans(src, topic) if is_bag else read_scan_folder(src)

@@ -19,7 +19,7 @@ import numpy as np
 from virtr.core.errors import InputError
 
 
-def voxel_downsample(points_m: np.ndarray, voxel_size_m: float) -> np.ndarray:
+def voxel_centroids(points_m: np.ndarray, voxel_size_m: float) -> np.ndarray:
     """(P, 3) float64 centroids of the points in each voxel (small_gicp's C++ voxel grid)."""
     import small_gicp
 
@@ -59,7 +59,7 @@ class OdometryMap:
     def _flush(self) -> None:
         if self._buffer:
             both = np.concatenate([self._map, *self._buffer])
-            self._map = voxel_downsample(both, self.voxel_size_m)
+            self._map = voxel_centroids(both, self.voxel_size_m)
             self._buffer = []
 
     def points_map_m(self) -> np.ndarray:
