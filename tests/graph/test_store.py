@@ -153,6 +153,32 @@ def test_append_repeat_is_all_or_nothing(teach_db, monkeypatch):
         assert g.counts()["runs"] == 2
 
 
+def test_parallel_repeats_renumber_their_vertices(teach_db):
+    """Two repeats of a route draw the same next id; the second to write is shifted past."""
+    with (
+        GraphStore.open(teach_db, readonly=False) as a,
+        GraphStore.open(teach_db, readonly=False) as b,
+    ):
+        va, ea = _repeat(a, "run-a", 12)
+        vb, eb = _repeat(b, "run-b", 7)
+        assert va[0].id == vb[0].id  # both drew the same first id
+        assert a.append_repeat("run-a", va, ea, renumber=True) == va[0].id
+        with pytest.raises(InputError, match="renumber=True"):
+            b.append_repeat("run-b", vb, eb)
+        first_b = b.append_repeat("run-b", vb, eb, renumber=True)
+        assert first_b == va[-1].id + 1
+        got = b.vertices("run-b")
+        assert [v.id for v in got] == list(range(first_b, first_b + 7))
+        np.testing.assert_array_equal(got[3].T_map_vertex, vb[3].T_map_vertex)
+        teach_ids = {v.id for v in b.vertices() if v.kind == "teach"}
+        edges_b = [e for e in b.edges("repeat") if e.from_id >= first_b]
+        assert len(edges_b) == len(eb)
+        # temporal edges join run-b's own (shifted) vertices; spatial ones still end on teach
+        assert all(e.to_id in teach_ids for e in edges_b if e.edge_type == "spatial")
+        assert all(e.to_id == e.from_id + 1 for e in edges_b if e.edge_type == "temporal")
+        assert b.integrity_check() == "ok"
+
+
 def test_check_source(teach_db):
     check_source(teach_db, HASH)
     check_source(teach_db, HASH.upper())

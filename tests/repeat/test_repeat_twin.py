@@ -88,3 +88,12 @@ def test_silent_lidar_and_bad_scans_never_drive_blind(lidar_site) -> None:
     with np.load(res.run_dir / "log.npz") as z:
         true_xy = z["T_world_base_true"][:, :2, 3]
     assert P.arc_length(true_xy) < ROUTE_M * 0.8
+
+
+def test_repeat_config_checks_the_compute_latency() -> None:
+    from virtr.core.errors import InputError
+
+    assert RepeatConfig().compute_latency_s == pytest.approx(0.1)  # one LiDAR period
+    for bad in (-0.05, 2.0):
+        with pytest.raises(InputError, match="compute_latency_s"):
+            RepeatConfig(compute_latency_s=bad)

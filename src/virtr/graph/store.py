@@ -21,6 +21,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import sqlite3
@@ -232,13 +233,26 @@ class GraphStore:
 
     # --- writing ---------------------------------------------------------------------------
 
-    def append_repeat(self, run_id: str, vertices: Sequence[Vertex], edges: Sequence[Edge]) -> None:
+    def append_repeat(
+        self,
+        run_id: str,
+        vertices: Sequence[Vertex],
+        edges: Sequence[Edge],
+        renumber: bool = False,
+    ) -> int:
         """Add a repeat run (its vertices and edges) in one transaction: all of it or nothing.
 
         Args:
             run_id: a new run id (e.g. the run folder's name).
-            vertices: kind ``"repeat"``, ``run_id`` as given, new ids (>= next_vertex_id()).
+            vertices: kind ``"repeat"``, ``run_id`` as given, new ids (>= next_vertex_id()
+                when they were drawn).
             edges: kind ``"repeat"``; endpoints among the new or existing vertices.
+            renumber: when another writer (a parallel repeat of the same route) has added
+                vertices since the ids were drawn, shift the new vertices (and the edge ends
+                on them) past the current last id instead of refusing them.
+
+        Returns:
+            The id the first new vertex was stored under.
 
         Raises:
             InputError: read-only store, a used run id or vertex id, or a dangling edge.
@@ -248,9 +262,8 @@ class GraphStore:
         if not vertices:
             raise InputError("a repeat run needs at least one vertex")
         new_ids = [int(v.id) for v in vertices]
-        first = self.next_vertex_id()
-        if len(set(new_ids)) != len(new_ids) or min(new_ids) < first:
-            raise InputError(f"repeat vertex ids must be unique and >= {first} (next_vertex_id)")
+        if len(set(new_ids)) != len(new_ids):
+            raise InputError("repeat vertex ids must be unique")
         for v in vertices:
             if v.kind != "repeat" or v.run_id != run_id:
                 raise InputError(f"vertex {v.id} must be kind 'repeat' of run {run_id!r}")
@@ -271,10 +284,19 @@ class GraphStore:
             if e.run_kind != "repeat":
                 raise InputError(f"edge {e.from_id}->{e.to_id} must have run_kind 'repeat'")
         con = self._con
-        con.execute("BEGIN IMMEDIATE")
+        con.execute("BEGIN IMMEDIATE")  # the write lock: no other writer until COMMIT
         try:
             if con.execute("SELECT 1 FROM runs WHERE run_id = ?", (run_id,)).fetchone():
                 raise InputError(f"run {run_id!r} is already in {self.path}; use a new run id")
+            first = self.next_vertex_id()
+            shift = first - min(new_ids)
+            if shift > 0 and not renumber:
+                raise InputError(
+                    f"repeat vertex ids must be >= {first} (next_vertex_id); another writer "
+                    "added vertices since they were drawn: pass renumber=True"
+                )
+            if shift > 0:
+                vertices, edges = _shifted(vertices, edges, known, shift)
             con.execute(
                 "INSERT INTO runs VALUES (?, 'repeat', ?, ?)", (run_id, utc_now(), len(vertices))
             )
@@ -284,6 +306,21 @@ class GraphStore:
         except BaseException:
             con.execute("ROLLBACK")
             raise
+        return min(new_ids) + max(shift, 0)
+
+
+def _shifted(
+    vertices: Sequence[Vertex], edges: Sequence[Edge], new_ids: set[int], shift: int
+) -> tuple[list[Vertex], list[Edge]]:
+    """The run's vertices with ids + ``shift``, and its edges with the ends on them moved."""
+
+    def moved(i: int) -> int:
+        return i + shift if i in new_ids else i
+
+    return (
+        [dataclasses.replace(v, id=v.id + shift) for v in vertices],
+        [dataclasses.replace(e, from_id=moved(e.from_id), to_id=moved(e.to_id)) for e in edges],
+    )
 
 
 def check_source(db: str | os.PathLike[str] | GraphStore, cloud_sha256: str) -> None:

@@ -6,10 +6,13 @@ the safety supervisor) meet only here, and only through what a robot would have:
 (v, omega) commands out, and the teach map. The operator's start hint is "on the route's first
 vertex". Per control tick the recipe is:
 
-1. advance the physics under the current command; the LiDAR model casts each completed sweep
-   along the robot's true trajectory;
-2. for each new scan: (optional fault injection) -> estimator (odometry + localization) ->
-   tracker (MPC on the estimated pose) -> supervisor -> the new command; log the row;
+1. the robot: for each scan whose compute latency has run out (one LiDAR period by default:
+   the robot's budget at 10 Hz), (optional fault injection) -> estimator (odometry +
+   localization) -> the estimate extrapolated to now -> tracker (MPC) -> supervisor -> the
+   new command; log the row;
+2. the twin: advance the physics under the current command; the LiDAR model casts each
+   completed sweep along the robot's true trajectory (in a child process by default, so it
+   runs while the robot works on the previous scan);
 3. stop when the route is complete, the supervisor stops the robot, or time runs out.
 
 The run goes to ``SITE/runs/<route>/<run-id>`` and its repeat vertices into the route's graph.
@@ -20,7 +23,8 @@ from __future__ import annotations
 import os
 import re
 import time
-from collections import Counter
+from collections import Counter, deque
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,6 +49,7 @@ from virtr.repeat.record import (
 )
 from virtr.repeat.teachmap import TeachMap, open_teach_map
 from virtr.repeat.truthframe import teach_path_in_truth, teach_to_truth
+from virtr.sim.twin import PendingScan, TwinRobot
 from virtr.world.changes import RepeatDayConfig
 
 
@@ -70,8 +75,16 @@ class RepeatConfig:
     """Where the operator put the robot relative to the route start: (forward m, left m,
     yaw deg) in the start vertex's frame (the estimator is only told "at the start")."""
     max_scan_gap_s: float = 0.3
-    """With no scan for longer than this the robot holds still (localization counts as lost;
-    the supervisor stops the run once it is lost for longer than its limit), s."""
+    """When the newest scan the robot has used was delivered longer ago than this, the robot
+    holds still (localization counts as lost; the supervisor stops the run once it is lost for
+    longer than its limit), s."""
+    compute_latency_s: float = 0.1
+    """From the end of a sweep to the moment the command computed from it acts, s. One LiDAR
+    period (the robot's per-scan budget at 10 Hz) by default; 0 is an instant robot. The
+    estimate is extrapolated over the latency (delay compensation)."""
+    lidar_process: bool = True
+    """Cast the LiDAR in a child process while the robot processes the previous scan (same
+    scans as in-process; faster on >= 2 cores when the latency is >= one LiDAR period)."""
     append_to_graph: bool = True
     """Add the run's repeat vertices and edges to the route's pose graph."""
     repeat_vertex_spacing_m: float = 0.3
@@ -90,6 +103,8 @@ class RepeatConfig:
     def __post_init__(self) -> None:
         if not self.control_rate_hz > 0:
             raise InputError(f"control_rate_hz must be > 0, got {self.control_rate_hz}")
+        if not 0.0 <= self.compute_latency_s <= 1.0:
+            raise InputError(f"compute_latency_s must be in [0, 1] s, got {self.compute_latency_s}")
 
 
 @dataclass(frozen=True)
@@ -170,17 +185,17 @@ def run_repeat(
         DataError: no teach map, a map of another site, a changed reconstruction, no truth.
         SimulationError: the physics failed (the robot left the world).
     """
-    from virtr.sim.twin import TwinRobot
-
     cfg = config or RepeatConfig()
     site = Path(site_dir)
-    tmap: TeachMap = open_teach_map(site, route)
-    try:
+    with ExitStack() as stack:
+        tmap: TeachMap = open_teach_map(site, route)
+        stack.callback(tmap.close)
         run_id = run_id or new_run_id(site, route)
         world = _world(site, cfg)
         truth = teach_to_truth(site, tmap.source)
         V = tmap.vertices
-        robot = TwinRobot(world, cfg.lidar_preset, seed=cfg.seed)
+        robot = TwinRobot(world, cfg.lidar_preset, seed=cfg.seed, lidar_process=cfg.lidar_process)
+        stack.callback(robot.close)
         fx, fy, fyaw = cfg.start_offset_m
         T_start = truth.start_pose(V.T_map_vertex[0]) @ se3.pose_from_xyz_yaw(
             fx, fy, 0.0, np.radians(fyaw)
@@ -193,35 +208,30 @@ def run_repeat(
         length = float(V.arc_length_m[-1])
         max_t = cfg.max_duration_s or (length / 0.4 + 30.0)
         dt = 1.0 / cfg.control_rate_hz
+        max_lag_s = cfg.max_scan_gap_s + cfg.compute_latency_s
         log = RunLog()
         v = w = 0.0
         lat_err, solver_ok, t_scan = 0.0, True, 0.0
+        # delivered scans the robot has not used yet: (time due, time delivered, scan)
+        inbox: deque[tuple[float, float, PendingScan]] = deque()
         gaps: list[tuple[float, float]] = []
         rejected: Counter[str] = Counter()
         completed, stop_reason = False, ""
         wall0 = time.perf_counter()
         while robot.time_s < max_t and not completed and not stop_reason:
-            if robot.time_s - t_scan > cfg.max_scan_gap_s:  # the LiDAR is silent: hold still
-                if not gaps or gaps[-1][1] < t_scan:
-                    gaps.append((t_scan, robot.time_s))
-                gaps[-1] = (gaps[-1][0], robot.time_s)
-                decision = supervisor.update(robot.time_s, "lost", lat_err, solver_ok)
-                v = w = 0.0
-                if decision.stop:
-                    stop_reason = f"{decision.reason} (no LiDAR scan since t = {t_scan:.1f} s)"
-                    break
-            for raw in robot.step(v, w, dt):
-                scan = faults.apply(raw)
+            while inbox and inbox[0][0] <= robot.time_s + 1e-6:
+                _, delivered_s, pending = inbox.popleft()
+                scan = faults.apply(pending.result())
                 if scan is None:  # the LiDAR was silent
                     continue
-                t_scan = robot.time_s
+                t_scan = delivered_s
                 out = estimator.process(scan)
                 est = out.chain
                 if not est.accepted:
                     why = est.reason if out.odometry_ok else f"odometry: {out.odometry_reason}"
                     rejected[re.sub(r"[-+]?\d[\d.e+-]*", "#", why)[:120]] += 1
                 # the estimate is at the scan's stamp: extrapolate it to now for the controller
-                lag_s = min(max(robot.time_s - scan.stamp_ns * 1e-9, 0.0), cfg.max_scan_gap_s)
+                lag_s = min(max(robot.time_s - scan.stamp_ns * 1e-9, 0.0), max_lag_s)
                 T_now = est.T_map_base @ se3.exp(out.twist_base * lag_s)
                 x, y, yaw = T_now[0, 3], T_now[1, 3], se3.yaw_of(T_now)
                 cmd = tracker.update(np.array([x, y, yaw], dtype=np.float64))
@@ -246,7 +256,7 @@ def run_repeat(
                     arc_length_m=cmd.arc_length_m,
                     t_estimator_s=out.total_s,
                     t_control_s=cmd.solve_time_s,
-                    T_world_base_true=robot.true_pose_at(raw.stamp_ns),
+                    T_world_base_true=pending.T_map_base_true,
                 )
                 if decision.stop:
                     stop_reason = decision.reason
@@ -254,6 +264,19 @@ def run_repeat(
                 if cmd.done:
                     completed = True
                     break
+            if completed or stop_reason:
+                break
+            if robot.time_s - t_scan > cfg.max_scan_gap_s:  # the LiDAR is silent: hold still
+                if not gaps or gaps[-1][1] < t_scan:
+                    gaps.append((t_scan, robot.time_s))
+                gaps[-1] = (gaps[-1][0], robot.time_s)
+                decision = supervisor.update(robot.time_s, "lost", lat_err, solver_ok)
+                v = w = 0.0
+                if decision.stop:
+                    stop_reason = f"{decision.reason} (no LiDAR scan since t = {t_scan:.1f} s)"
+                    break
+            for pending in robot.step_pending(v, w, dt):
+                inbox.append((robot.time_s + cfg.compute_latency_s, robot.time_s, pending))
         wall = time.perf_counter() - wall0
         if len(log) == 0:
             raise SimulationError("the repeat received no LiDAR scan; check the LiDAR preset")
@@ -279,7 +302,6 @@ def run_repeat(
             verts, edges = repeat_vertices(
                 run_id, tmap.store.next_vertex_id(), arrays, submap_of, cfg.repeat_vertex_spacing_m
             )
-            tmap.store.append_repeat(run_id, verts, edges)
+            # a parallel repeat of the route may append first: ids are shifted if so
+            tmap.store.append_repeat(run_id, verts, edges, renumber=True)
         return RepeatResult(run_dir, run_id, completed, stop_reason, summary)
-    finally:
-        tmap.close()

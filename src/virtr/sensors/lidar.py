@@ -35,6 +35,11 @@ Trajectory = Callable[[np.ndarray], np.ndarray]
 """Maps (K,) times in seconds to (K, 4, 4) float64 poses ``T_map_lidar``."""
 
 
+def column_time_offsets_s(config: LidarConfig) -> np.ndarray:
+    """(K,) firing time of each column after the start of the sweep, seconds."""
+    return np.arange(config.num_columns) * (config.period_s / config.num_columns)
+
+
 class LidarModel:
     """A simulated spinning LiDAR (Ouster OS1 family) looking at one world.
 
@@ -45,6 +50,7 @@ class LidarModel:
         world: a :class:`World` (its mesh, pedestrians and heightfield are used) or a bare
             :class:`WorldMesh` (static geometry only).
         config: a :class:`LidarConfig` or a preset name (see ``LIDAR_PRESETS``).
+        num_threads: threads the ray casting uses (0: all cores).
 
     Raises:
         InputError: the mesh is empty or malformed, or ``world`` is of the wrong type.
@@ -63,7 +69,9 @@ class LidarModel:
         True
     """
 
-    def __init__(self, world: World | WorldMesh, config: LidarConfig | str = "os1-128") -> None:
+    def __init__(
+        self, world: World | WorldMesh, config: LidarConfig | str = "os1-128", num_threads: int = 0
+    ) -> None:
         self.config: LidarConfig = lidar_preset(config) if isinstance(config, str) else config
         if isinstance(world, World):
             mesh, self._pedestrians, self._heightfield = (
@@ -78,7 +86,7 @@ class LidarModel:
                 f"LidarModel needs a World or WorldMesh, got {type(world).__name__}; "
                 "build one with virtr.world"
             )
-        self._raycaster = MeshRaycaster(mesh)
+        self._raycaster = MeshRaycaster(mesh, num_threads)
         self._triangle_labels = np.asarray(mesh.triangle_labels, dtype=np.uint8)
         self._reflectivity = reflectivity_table(self.config)
         self._precompute_beams()
@@ -97,7 +105,7 @@ class LidarModel:
         """(B,) elevation of each beam (ring order, lowest first), radians."""
         self.column_azimuths_rad: np.ndarray = az
         """(K,) azimuth of each column in the lidar frame, radians CCW from +x (decreasing)."""
-        self.column_time_offsets_s: np.ndarray = np.arange(K) * (cfg.period_s / K)
+        self.column_time_offsets_s: np.ndarray = column_time_offsets_s(cfg)
         """(K,) firing time of each column after the start of the sweep, seconds."""
         ce, se = np.cos(el), np.sin(el)
         dirs = np.empty((K, B, 3))
@@ -143,14 +151,29 @@ class LidarModel:
             InputError: the trajectory returns the wrong shape or a non-finite/non-rigid pose.
         """
         t_cols = float(t_start_s) + self.column_time_offsets_s
-        T = np.asarray(trajectory(t_cols), dtype=np.float64)
+        return self.scan_columns(trajectory(t_cols), t_start_s, stamp_ns, rng)
+
+    def scan_columns(
+        self,
+        T_map_lidar_cols: np.ndarray,
+        t_start_s: float,
+        stamp_ns: int,
+        rng: np.random.Generator,
+    ) -> Scan:
+        """As :meth:`scan`, with the (K, 4, 4) sensor pose at each column's firing time given.
+
+        Raises:
+            InputError: the poses have the wrong shape or one is non-finite/non-rigid.
+        """
+        T = np.asarray(T_map_lidar_cols, dtype=np.float64)
         K = self.config.num_columns
         if T.shape != (K, 4, 4):
             raise InputError(
-                f"trajectory(t) must return ({K}, 4, 4) poses T_map_lidar for ({K},) times, "
-                f"got shape {T.shape}"
+                f"the sweep needs ({K}, 4, 4) poses T_map_lidar, one per column "
+                f"(trajectory(t) for ({K},) times), got shape {T.shape}"
             )
         validate_pose(T, "trajectory(t) pose T_map_lidar")
+        t_cols = float(t_start_s) + self.column_time_offsets_s
         # A trajectory that does not move during the sweep takes the cheaper static path.
         if np.all(T[0] == T):
             return self._scan(T[0], None, t_cols, stamp_ns, rng)

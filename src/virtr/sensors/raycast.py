@@ -60,6 +60,8 @@ class MeshRaycaster:
 
     Args:
         mesh: the static world mesh (map frame, metres).
+        num_threads: threads Embree casts with (0: all cores). A caster that runs beside other
+            work (the twin's LiDAR process) does better with 1: idle TBB workers spin.
 
     Raises:
         InputError: the mesh is empty or malformed.
@@ -76,7 +78,7 @@ class MeshRaycaster:
         (5.0, 0)
     """
 
-    def __init__(self, mesh: WorldMesh) -> None:
+    def __init__(self, mesh: WorldMesh, num_threads: int = 0) -> None:
         import open3d as o3d
 
         validate_mesh(mesh)
@@ -90,6 +92,7 @@ class MeshRaycaster:
             o3d.core.Tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
         )
         self.num_triangles = mesh.num_triangles
+        self.num_threads = int(num_threads)
 
     def cast_buffer(self, rays: np.ndarray) -> RayHits:
         """Cast rays already packed in the shifted frame.
@@ -98,7 +101,7 @@ class MeshRaycaster:
             rays: (N, 6) C-contiguous float32 ``[ox, oy, oz, dx, dy, dz]`` with origins in the
                 map frame minus :attr:`offset_m` and unit directions.
         """
-        ans = self._scene.cast_rays(self._o3c.Tensor.from_numpy(rays))
+        ans = self._scene.cast_rays(self._o3c.Tensor.from_numpy(rays), nthreads=self.num_threads)
         return RayHits(
             t_hit_m=ans["t_hit"].numpy(),
             triangle=ans["primitive_ids"].numpy(),

@@ -4,6 +4,10 @@ It advances the physics one control tick at a time and, whenever a LiDAR sweep i
 casts it along the robot's true trajectory during that sweep (so it is motion-distorted like a
 real one). Everything true stays inside: a caller on the estimator's side reads only the scans.
 
+:meth:`TwinRobot.step` returns the finished scans; :meth:`TwinRobot.step_pending` returns them
+as futures, cast in a child process when the robot was made with ``lidar_process=True``, so the
+caller's estimator can work on one scan while the twin casts the next.
+
 Example:
     >>> from virtr.world import build_world
     >>> world = build_world("parking", seed=0)
@@ -16,7 +20,8 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from concurrent.futures import Future
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,6 +32,27 @@ from virtr.core.types import Scan
 from virtr.world.model import World
 
 
+@dataclass(frozen=True)
+class PendingScan:
+    """A completed sweep whose points may still be being cast.
+
+    Attributes:
+        stamp_ns: the scan's stamp (start of the sweep), ns since the robot's reset.
+        T_map_base_true: (4, 4) true base pose at the stamp (truth: evaluation only).
+        future: resolves to the :class:`Scan`; read it with :meth:`result`.
+    """
+
+    stamp_ns: int
+    T_map_base_true: np.ndarray
+    future: Future
+
+    def result(self) -> Scan:
+        """The scan (waits for the cast)."""
+        from virtr.sensors.lidar_worker import scan_result
+
+        return scan_result(self.future)
+
+
 class TwinRobot:
     """The simulated Warthog with its LiDAR in a ground-truth world.
 
@@ -35,6 +61,8 @@ class TwinRobot:
         lidar_preset: LiDAR preset name (``virtr.sensors.lidar_config``), or None for no LiDAR.
         lidar_every: cast every Nth sweep only (1: every sweep at the sensor's rate).
         seed: seed of the physics and of the sensor noise.
+        lidar_process: cast the sweeps in a child process (:class:`LidarWorker`); the scans are
+            the same as in-process ones. Call :meth:`close` (or use ``with``) when done.
     """
 
     def __init__(
@@ -43,9 +71,11 @@ class TwinRobot:
         lidar_preset: str | None = "os1-128",
         lidar_every: int = 1,
         seed: int = 0,
+        lidar_process: bool = False,
     ) -> None:
-        from virtr.sensors.lidar import LidarModel
+        from virtr.sensors.lidar import LidarModel, column_time_offsets_s
         from virtr.sensors.lidar_config import lidar_preset as preset
+        from virtr.sensors.lidar_worker import LidarWorker, sensor_rng
         from virtr.sim.physics import WarthogSim
 
         if lidar_every < 1:
@@ -53,9 +83,18 @@ class TwinRobot:
         self.world = world
         self.sim = WarthogSim(world.heightfield, seed=seed)
         self.T_base_lidar = self.sim.params.T_base_lidar
-        self.lidar = LidarModel(world, preset(lidar_preset)) if lidar_preset else None
+        self.lidar_config = preset(lidar_preset) if lidar_preset else None
+        """The LiDAR's configuration (None: no LiDAR)."""
+        self.lidar: LidarModel | None = None
+        self._worker: LidarWorker | None = None
+        if self.lidar_config is not None:
+            self._column_offsets_s = column_time_offsets_s(self.lidar_config)
+            if lidar_process:
+                self._worker = LidarWorker(world, self.lidar_config, seed)
+            else:
+                self.lidar = LidarModel(world, self.lidar_config)
         self._every = int(lidar_every)
-        self._rng = np.random.default_rng([int(seed), 7411])
+        self._rng = sensor_rng(seed)
         self._t: list[float] = []
         self._T: list[np.ndarray] = []
         self._t0 = 0.0
@@ -100,7 +139,8 @@ class TwinRobot:
     @property
     def sweep_period_s(self) -> float:
         """Time between delivered sweeps, seconds (inf without a LiDAR)."""
-        return self.lidar.config.period_s * self._every if self.lidar is not None else np.inf
+        cfg = self.lidar_config
+        return cfg.period_s * self._every if cfg is not None else np.inf
 
     # -- stepping -----------------------------------------------------------------------------
 
@@ -108,14 +148,24 @@ class TwinRobot:
         T_map_base = se3.interpolate_trajectory(np.array(self._t), np.stack(self._T), query_s)
         return T_map_base @ self.T_base_lidar
 
-    def step(self, v_cmd_mps: float, omega_cmd_radps: float, dt_s: float) -> Iterator[Scan]:
-        """Advance the physics by ``dt_s`` under a (v, omega) command; yield completed sweeps.
+    def step(self, v_cmd_mps: float, omega_cmd_radps: float, dt_s: float) -> list[Scan]:
+        """Advance the physics by ``dt_s`` under a (v, omega) command; return completed sweeps.
 
         A sweep is stamped with its start time (ns since reset); its points are in the lidar
         frame at each point's own time.
 
         Raises:
             SimulationError: the robot left the world or the physics diverged.
+        """
+        return [p.result() for p in self.step_pending(v_cmd_mps, omega_cmd_radps, dt_s)]
+
+    def step_pending(
+        self, v_cmd_mps: float, omega_cmd_radps: float, dt_s: float
+    ) -> list[PendingScan]:
+        """As :meth:`step`, but the completed sweeps come as :class:`PendingScan` futures.
+
+        With ``lidar_process`` the sweeps are cast in the child process while the caller goes
+        on; read them in order (each holds the sensor's noise state after the previous one).
         """
         if not self._t:
             raise SimulationError("TwinRobot.step before reset(): place the robot first")
@@ -126,14 +176,36 @@ class TwinRobot:
         t = self.sim.time_s
         self._t.append(t)
         self._T.append(T)
-        if self.lidar is None:
-            return
-        period = self.lidar.config.period_s
+        if self.lidar_config is None:
+            return []
+        period = self.lidar_config.period_s
+        out: list[PendingScan] = []
         while t >= self._next_sweep + period:
-            stamp = int(round((self._next_sweep - self._t0) * 1e9))
-            yield self.lidar.scan(self._trajectory, self._next_sweep, stamp, self._rng)
+            t0 = self._next_sweep
+            stamp = int(round((t0 - self._t0) * 1e9))
+            T_cols = self._trajectory(t0 + self._column_offsets_s)
+            if self._worker is not None:
+                future = self._worker.submit(T_cols, t0, stamp)
+            else:
+                future = Future()
+                future.set_result(self.lidar.scan_columns(T_cols, t0, stamp, self._rng))
+            out.append(PendingScan(stamp, self.true_pose_at(stamp), future))
             self._next_sweep += self.sweep_period_s
         # Keep only the history a future sweep can need.
         keep = int(np.searchsorted(self._t, self._next_sweep - 2 * period))
         if keep > 64:
             del self._t[: keep - 1], self._T[: keep - 1]
+        return out
+
+    def close(self) -> None:
+        """Stop the LiDAR's child process, if any (the robot can no longer scan)."""
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
+            self.lidar_config = None
+
+    def __enter__(self) -> TwinRobot:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
