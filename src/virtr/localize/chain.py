@@ -43,10 +43,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from virtr.core import se3
-from virtr.core.errors import InputError
+from virtr.core.errors import ConfigError, InputError
 from virtr.core.types import Submap, Vertex
 from virtr.localize.health import DEAD_RECKONING, LOST, HealthConfig, HealthMonitor
-from virtr.localize.registration import RegistrationConfig, make_target, register
+from virtr.localize.registration import RegistrationConfig, register
+from virtr.localize.voxel_map import TargetBuild
 
 SubmapSource = Callable[[int], Submap]
 """Returns the submap stored at a submap vertex id (points and normals in its frame)."""
@@ -120,6 +121,13 @@ class ChainConfig:
     """Acceptance thresholds and dead-reckoning limits."""
     target_cache: int = 4
     """Submap registration targets (KD-trees) kept in memory."""
+    prefetch_ahead: int = 15
+    """:meth:`LocalizationChain.prefetch` prepares the submaps of the vertices up to this many
+    ahead of the trunk (about 4.5 m at 0.3 m spacing)."""
+
+    def __post_init__(self) -> None:
+        if self.target_cache < 2 or self.prefetch_ahead < 0:
+            raise ConfigError("target_cache must be >= 2 and prefetch_ahead >= 0")
 
 
 @dataclass(frozen=True)
@@ -172,6 +180,7 @@ class LocalizationChain:
         self.config = config or ChainConfig()
         self.health = HealthMonitor(self.config.health)
         self._targets: OrderedDict[int, object] = OrderedDict()
+        self._building: tuple[int, TargetBuild] | None = None
         self._xyz = np.ascontiguousarray(vertices.T_map_vertex[:, :3, 3])
         self._trunk = -1
         self._T_trunk_base = np.eye(4)
@@ -196,15 +205,55 @@ class LocalizationChain:
     def _target(self, submap_id: int) -> object:
         tgt = self._targets.get(submap_id)
         if tgt is None:
-            sm = self._submaps(int(submap_id))
-            normals = sm.normals_vertex if np.any(sm.normals_vertex) else None
-            tgt = make_target(np.asarray(sm.points_vertex_m, np.float64), normals)
-            self._targets[submap_id] = tgt
-            while len(self._targets) > self.config.target_cache:
-                self._targets.popitem(last=False)
+            build = self._building
+            if build is None or build[0] != submap_id:
+                build = (submap_id, self._start_build(submap_id))
+            self._building = None
+            while not build[1].step():
+                pass
+            tgt = self._keep(submap_id, build[1].result())
         else:
             self._targets.move_to_end(submap_id)
         return tgt
+
+    def _start_build(self, submap_id: int) -> TargetBuild:
+        sm = self._submaps(int(submap_id))
+        normals = sm.normals_vertex if np.any(sm.normals_vertex) else None
+        return TargetBuild(np.asarray(sm.points_vertex_m, np.float64), normals)
+
+    def _keep(self, submap_id: int, target: object) -> object:
+        self._targets[submap_id] = target
+        while len(self._targets) > self.config.target_cache:
+            self._targets.popitem(last=False)
+        return target
+
+    def prefetch(self) -> bool:
+        """One bounded step (~10 ms) of preparing a submap the robot will reach soon.
+
+        Call it while waiting (e.g. for the next scan): localization then finds the target
+        ready instead of building it on entry. The estimates do not depend on whether or when
+        it is called.
+
+        Returns:
+            True when it did some work (more may remain), False when there is nothing to do.
+        """
+        if self._building is None:
+            if self._trunk < 0:
+                return False
+            c = self.config
+            ahead = self.vertices.submap_ids[self._trunk : self._trunk + c.prefetch_ahead + 1]
+            # the trunk's and the next submaps, leaving a cache slot for one behind
+            wanted = list(dict.fromkeys(int(i) for i in ahead))[: c.target_cache - 1]
+            todo = [i for i in wanted if i not in self._targets]
+            if not todo:
+                return False
+            self._building = (todo[0], self._start_build(todo[0]))
+            return True
+        submap_id, build = self._building
+        if build.step():
+            self._building = None
+            self._keep(submap_id, build.result())
+        return True
 
     def _search_trunk(self, T_map_prior: np.ndarray) -> int:
         c = self.config

@@ -90,6 +90,14 @@ class RepeatEstimator:
         """Begin at a teach vertex with an operator's hint (default: on the vertex itself)."""
         self.chain.initialize(trunk_index, np.eye(4) if T_trunk_base is None else T_trunk_base)
 
+    def prefetch(self) -> bool:
+        """Spend idle time: one bounded step (~10 ms) of preparing an upcoming submap.
+
+        See :meth:`LocalizationChain.prefetch`; the estimates do not depend on it. Returns
+        False when there is nothing left to prepare.
+        """
+        return self.chain.prefetch()
+
     def process(self, scan: Scan) -> EstimatorOutput:
         """Estimate the robot's pose from one scan (see module docstring)."""
         t0 = time.perf_counter()

@@ -117,35 +117,100 @@ def make_target(
     Raises:
         InputError: wrong shapes or NaN/inf values, or fewer than 6 points.
     """
-    import small_gicp
+    build = TargetBuild(
+        points_m,
+        normals,
+        planarity,
+        num_neighbors=num_neighbors,
+        max_radius_m=max_radius_m,
+        num_threads=num_threads,
+    )
+    while not build.step():
+        pass
+    return build.result()
 
-    p = as_points(points_m, "target points_m")
-    if len(p) < 6 or not np.all(np.isfinite(p)):
-        raise InputError(
-            f"a registration target needs >= 6 finite points, got {len(p)} (or NaN/inf); "
-            "crop a larger submap or drop invalid points"
-        )
-    tree = small_gicp.KdTree(p, num_threads=num_threads)
-    n = None if normals is None else np.array(normals, dtype=np.float64)
-    if n is not None and n.shape != p.shape:
-        raise InputError(f"normals must be {p.shape} like the points, got {n.shape}")
-    if planarity is None:
-        n_est, pl = estimate_normals(p, num_neighbors, max_radius_m, num_threads, tree)
-        if n is None:
-            n = n_est
-        else:  # keep the given normals, except missing (zero or non-finite) ones
-            bad = ~(np.isfinite(n).all(axis=1) & (np.einsum("ij,ij->i", n, n) > 1e-12))
-            n[bad] = n_est[bad]
-    else:
-        pl = np.array(planarity, dtype=np.float64).reshape(-1)
-        if pl.shape != (len(p),):
-            raise InputError(f"planarity must be ({len(p)},), got {np.shape(planarity)}")
-        if n is None:
-            n, _ = estimate_normals(p, num_neighbors, max_radius_m, num_threads, tree)
-    norm = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
-    n = np.where(norm > 1e-6, n / np.maximum(norm, 1e-300), 0.0)
-    pl = np.where(norm[:, 0] > 1e-6, np.clip(np.nan_to_num(pl), 0.0, 1.0), 0.0)
-    return RegistrationTarget(p, n, pl, tree, num_threads)
+
+class TargetBuild:
+    """:func:`make_target` in steps of bounded work, to fill a caller's idle moments.
+
+    The first :meth:`step` builds the KdTree; each further one runs the normal / planarity PCA
+    of at most ``chunk_points`` points (the PCA of a point only reads the tree, so chunks give
+    exactly the same target as one call). Arguments as :func:`make_target`.
+
+    Raises:
+        InputError: as :func:`make_target` (at construction).
+    """
+
+    def __init__(
+        self,
+        points_m: np.ndarray,
+        normals: np.ndarray | None = None,
+        planarity: np.ndarray | None = None,
+        *,
+        num_neighbors: int = 10,
+        max_radius_m: float = 2.0,
+        num_threads: int = 2,
+        chunk_points: int = 8192,
+    ) -> None:
+        p = as_points(points_m, "target points_m")
+        if len(p) < 6 or not np.all(np.isfinite(p)):
+            raise InputError(
+                f"a registration target needs >= 6 finite points, got {len(p)} (or NaN/inf); "
+                "crop a larger submap or drop invalid points"
+            )
+        n = None if normals is None else np.array(normals, dtype=np.float64)
+        if n is not None and n.shape != p.shape:
+            raise InputError(f"normals must be {p.shape} like the points, got {n.shape}")
+        pl = None
+        if planarity is not None:
+            pl = np.array(planarity, dtype=np.float64).reshape(-1)
+            if pl.shape != (len(p),):
+                raise InputError(f"planarity must be ({len(p)},), got {np.shape(planarity)}")
+        self._p, self._n, self._pl = p, n, pl
+        self._k, self._r, self._threads = num_neighbors, max_radius_m, num_threads
+        self._chunk = max(int(chunk_points), 1)
+        self._tree: object | None = None
+        # the PCA is needed for the planarity, or for the normals when none are given
+        self._need_pca = pl is None or n is None
+        self._n_est = np.zeros((len(p), 3)) if self._need_pca else None
+        self._pl_est = np.zeros(len(p)) if self._need_pca else None
+        self._next = 0
+        self._done = False
+
+    def step(self) -> bool:
+        """Do the next bounded piece of work; True once the target is complete."""
+        import small_gicp
+
+        if self._done:
+            return True
+        if self._tree is None:
+            self._tree = small_gicp.KdTree(self._p, num_threads=self._threads)
+        elif self._need_pca and self._next < len(self._p):
+            q = np.arange(self._next, min(self._next + self._chunk, len(self._p)))
+            n, pl = estimate_normals(self._p, self._k, self._r, self._threads, self._tree, q)
+            self._n_est[q], self._pl_est[q] = n, pl
+            self._next = int(q[-1]) + 1
+        self._done = self._tree is not None and (not self._need_pca or self._next >= len(self._p))
+        return self._done
+
+    def result(self) -> RegistrationTarget:
+        """The finished target (call once :meth:`step` has returned True)."""
+        if not self._done:
+            raise InputError("TargetBuild.result() before the build finished; call step()")
+        n, pl = self._n, self._pl
+        if pl is None:
+            pl = self._pl_est
+            if n is None:
+                n = self._n_est
+            else:  # keep the given normals, except missing (zero or non-finite) ones
+                bad = ~(np.isfinite(n).all(axis=1) & (np.einsum("ij,ij->i", n, n) > 1e-12))
+                n[bad] = self._n_est[bad]
+        elif n is None:
+            n = self._n_est
+        norm = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
+        n = np.where(norm > 1e-6, n / np.maximum(norm, 1e-300), 0.0)
+        pl = np.where(norm[:, 0] > 1e-6, np.clip(np.nan_to_num(pl), 0.0, 1.0), 0.0)
+        return RegistrationTarget(self._p, n, pl, self._tree, self._threads)
 
 
 @dataclass(frozen=True)

@@ -221,6 +221,8 @@ def run_repeat(
         while robot.time_s < max_t and not completed and not stop_reason:
             while inbox and inbox[0][0] <= robot.time_s + 1e-6:
                 _, delivered_s, pending = inbox.popleft()
+                while not pending.done() and estimator.prefetch():  # idle: prepare submaps
+                    pass
                 scan = faults.apply(pending.result())
                 if scan is None:  # the LiDAR was silent
                     continue

@@ -46,6 +46,10 @@ class PendingScan:
     T_map_base_true: np.ndarray
     future: Future
 
+    def done(self) -> bool:
+        """The scan is cast (:meth:`result` will not wait)."""
+        return self.future.done()
+
     def result(self) -> Scan:
         """The scan (waits for the cast)."""
         from virtr.sensors.lidar_worker import scan_result
