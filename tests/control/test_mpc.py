@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 from sim_helpers import LaggedUnicycle
 
-from virtr.control.mpc import MpcConfig, UnicycleMpc, wrap_angle
+from virtr.control.mpc import MpcConfig, UnicycleMpc
 from virtr.core.errors import ConfigError, InputError
+from virtr.core.path import wrap_angle
 
 H, DT = 15, 0.25
 

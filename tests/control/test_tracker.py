@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from sim_helpers import LaggedUnicycle, rounded_rectangle
 
-from virtr.control.mpc import wrap_angle
 from virtr.control.tracker import PathTracker, TrackerConfig
 from virtr.core import path as P
 from virtr.core.errors import ConfigError, InputError
+from virtr.core.path import wrap_angle
 from virtr.core.types import TeachPath
 
 TICK_S = 0.1

@@ -30,11 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from virtr.core.errors import ConfigError, InputError
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
-    """Angles wrapped to [-pi, pi), radians; works on scalars and arrays."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+from virtr.core.path import wrap_angle
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from virtr.control.mpc import MpcConfig, MpcSolution, UnicycleMpc, wrap_angle
+from virtr.control.mpc import MpcConfig, MpcSolution, UnicycleMpc
 from virtr.control.speed import SpeedConfig, SpeedSchedule, path_xy
 from virtr.core import path as P
 from virtr.core.errors import ConfigError, InputError
+from virtr.core.path import wrap_angle
 
 HEADING_SOURCES = ("travel", "path")
 

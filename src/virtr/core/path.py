@@ -20,6 +20,11 @@ import numpy as np
 from virtr.core.errors import InputError
 
 
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angles wrapped to [-pi, pi), radians; works on scalars and arrays."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
 def _as_path(path: np.ndarray, name: str = "path") -> np.ndarray:
     p = np.asarray(path, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] not in (2, 3) or len(p) < 2:

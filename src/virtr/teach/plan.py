@@ -144,7 +144,7 @@ def bounded_curvature_track(
         # Heading of the reference segment holding the projection (exact for the polyline)
         # and its curvature (mean of its end vertices), so arcs are tracked without bias.
         j = min(lo + int(cp.segment[0]), len(ref) - 2)
-        e_th = np.arctan2(np.sin(th - head_ref[j]), np.cos(th - head_ref[j]))
+        e_th = P.wrap_angle(th - head_ref[j])
         k_ff = 0.5 * (kappa_ref[j] + kappa_ref[j + 1])
         kappa = k_ff - k_e * cp.lateral_m[0] - k_th * np.sin(e_th)
         kappa = float(np.clip(kappa, -max_curvature_per_m, max_curvature_per_m))
