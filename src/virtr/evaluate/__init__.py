@@ -20,32 +20,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-_M = "virtr.evaluate.metrics"
+from virtr.evaluate import metrics as _metrics  # the pure core: numpy only, cheap
+
 _EXPORTS = {
-    **{
-        n: _M
-        for n in (
-            "Alignment",
-            "LateralConfig",
-            "LateralErrorResult",
-            "MarkerErrorResult",
-            "PoseErrorResult",
-            "PoseRelation",
-            "RepeatDeviationResult",
-            "Result",
-            "Stats",
-            "align_trajectory",
-            "ape",
-            "associate_by_time",
-            "compute_stats",
-            "lateral_error",
-            "marker_error",
-            "repeat_deviation",
-            "rpe",
-            "rpe_pairs",
-            "teach_polyline",
-        )
-    },
+    **{n: _metrics.__name__ for n in _metrics.__all__},
     "read_tum_trajectory": "virtr.evaluate.trajectory_io",
     "read_kitti_poses": "virtr.evaluate.trajectory_io",
     "Column": "virtr.evaluate.tables",
