@@ -13,7 +13,12 @@ import time
 from pathlib import Path
 
 from virtr.cli.common import write_summary
-from virtr.cli.experiment_cmd import add_experiment_options, experiment_config, progress_bar
+from virtr.cli.experiment_cmd import (
+    add_experiment_options,
+    experiment_config,
+    print_results,
+    progress_bar,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -50,8 +55,7 @@ def run_demo(args: argparse.Namespace) -> int:
         + ("" if args.route_length is None else f" over the first {args.route_length:.0f} m")
     )
     report = run_experiment(args.out, cfg, progress=progress_bar)
-    table = (args.out / "evaluation" / "table_ii.md").read_text()
-    print(table)
+    print_results(args.out)
     minutes = (time.perf_counter() - t0) / 60
     print(f"report: {report} ({minutes:.1f} min)")
     write_summary(args.out, "demo", {"report": str(report), "minutes": minutes}, cfg)

@@ -92,6 +92,16 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
         cfg = experiment_config(args, presets, tuple(args.repeats for _ in presets))
     t0 = time.perf_counter()
     report = run_experiment(args.out, cfg, progress=progress_bar)
-    print((args.out / "evaluation" / "table_ii.md").read_text())
+    print_results(args.out)
     print(f"report: {report} ({(time.perf_counter() - t0) / 60:.1f} min)")
     return 0
+
+
+def print_results(out: Path) -> None:
+    """Print an experiment's Table II and what failed (from OUT/evaluation)."""
+    import json
+
+    ev = out / "evaluation"
+    print((ev / "table_ii.md").read_text())
+    for note in json.loads((ev / "evaluation.json").read_text()).get("notes", []):
+        print(f"note: {note}")

@@ -51,9 +51,15 @@ def _merge_i(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def write_evaluation(
-    evaluations: Sequence[RouteEvaluation], out_dir: str | os.PathLike[str], title: str = ""
+    evaluations: Sequence[RouteEvaluation],
+    out_dir: str | os.PathLike[str],
+    title: str = "",
+    notes: Sequence[str] = (),
 ) -> Path:
-    """Write tables, plots, JSON and the HTML report (module docstring); returns report.html."""
+    """Write tables, plots, JSON and the HTML report (module docstring); returns report.html.
+
+    ``notes`` (e.g. what failed and was left out) head the report's notes and evaluation.json.
+    """
     from virtr.evaluate.plots import plot_error_along_path, plot_marker_errors, plot_route_error
     from virtr.evaluate.report import ReportFigure, write_report
 
@@ -112,8 +118,10 @@ def write_evaluation(
             "trust_gap_cm": ev.trust_gap_cm(),
             "health": ev.health,
         }
+    data["notes"] = list(notes)
     write_json(out / "evaluation.json", data)
     notes = [
+        *notes,
         "T&R-estimated: the robot's own pose estimates against the teach path (teach map "
         "frame). Measured: the twin's true poses against the teach path mapped into the true "
         "world. The gap between them says how far to trust the robot's own estimate.",

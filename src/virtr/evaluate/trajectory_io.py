@@ -21,27 +21,12 @@ Example:
 from __future__ import annotations
 
 import os
-from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 import numpy as np
 
-from virtr.core import se3
 from virtr.core.errors import DataError
-
-
-def _lines(p: Path) -> list[tuple[int, list[str]]]:
-    """(1-based line number, fields) of the non-empty, non-comment lines of ``p``."""
-    try:
-        text = p.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read {p}: {exc}; give a readable trajectory file") from None
-    out = []
-    for k, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if s and not s.startswith("#"):
-            out.append((k, s.split()))
-    return out
+from virtr.io.textrows import read_rows, read_tum_rows
 
 
 def read_tum_trajectory(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -55,36 +40,13 @@ def read_tum_trajectory(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.nd
             is not 1 to 1e-3, or a stamp smaller than the previous one (names the line).
     """
     p = Path(path)
-    stamps, vals, rows = [], [], []
-    for k, fields in _lines(p):
-        if len(fields) != 8:
-            raise DataError(
-                f"{p} line {k}: expected 8 numbers (stamp_s tx ty tz qx qy qz qw), got "
-                f"{len(fields)}; is this a KITTI file (12 per line, use read_kitti_poses)?"
-            )
-        try:
-            stamps.append(int(Decimal(fields[0]).scaleb(9).to_integral_value()))
-            vals.append([float(f) for f in fields[1:]])
-        except (InvalidOperation, ValueError, OverflowError):
-            raise DataError(f"{p} line {k}: non-numeric value in {fields}") from None
-        rows.append(k)
-    if len(vals) < 2:
-        raise DataError(f"{p}: a trajectory needs at least 2 poses, found {len(vals)}")
-    v = np.array(vals)
-    st = np.array(stamps, dtype=np.int64)
-    norm = np.linalg.norm(v[:, 3:], axis=1)
-    bad = ~np.all(np.isfinite(v), axis=1) | (np.abs(norm - 1.0) > 1e-3)
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise DataError(
-            f"{p} line {rows[i]}: NaN/inf or a quaternion of norm {norm[i]:.4f} (not 1); "
-            "the file is corrupt or not in TUM order (qx qy qz qw last)"
-        )
+    st, T, rows = read_tum_rows(p)
+    if len(st) < 2:
+        raise DataError(f"{p}: a trajectory needs at least 2 poses, found {len(st)}")
     back = np.diff(st) < 0
     if np.any(back):
         i = int(np.argmax(back)) + 1
         raise DataError(f"{p} line {rows[i]}: time goes backwards; sort the file by stamp")
-    T = se3.from_rt(se3.matrix_from_quat_wxyz(v[:, [6, 3, 4, 5]]), v[:, :3])
     return st, T
 
 
@@ -100,7 +62,12 @@ def read_kitti_poses(path: str | os.PathLike[str], rigid_tol: float = 1e-5) -> n
     """
     p = Path(path)
     rows, numbers = [], []
-    for k, fields in _lines(p):
+    for k, fields in read_rows(p):
+        if len(fields) == 8:
+            raise DataError(
+                f"{p} line {k}: 8 numbers, not 12 (3x4 pose); is this a TUM file (use "
+                "read_tum_trajectory)?"
+            )
         if len(fields) != 12:
             raise DataError(
                 f"{p} line {k}: expected 12 numbers (3x4 pose, row-major), got {len(fields)}; "

@@ -12,6 +12,11 @@ For each preset, in ``OUT/<preset>/`` (a site folder):
 
 Each finished stage is recorded in ``OUT/<preset>/experiment.json``; a rerun skips what is done
 (a repeat is done when its run folder exists), so an interrupted experiment resumes.
+
+A stage or repeat that fails with a virtr error (e.g. the LT&R teach on a feature-poor site,
+where the LiDAR odometry refuses sweep after sweep) does not end the experiment: the failure
+and its reason go into ``experiment.json`` (key ``_failed``) and the report's notes, what
+depends on it is skipped, and everything else runs (a rerun tries the failed parts again).
 """
 
 from __future__ import annotations
@@ -27,12 +32,14 @@ from pathlib import Path
 from typing import Any
 
 from virtr.core.config import config_to_dict
-from virtr.core.errors import ConfigError
+from virtr.core.errors import ConfigError, DataError, VirtrError
 from virtr.io.atomic import write_json
 from virtr.repeat.loop import RepeatConfig
 
 VIRTUAL_ROUTE = "virtr"
 LTR_ROUTE = "ltr"
+FAILED = "_failed"
+"""Key of ``experiment.json`` that holds what failed and why."""
 
 Progress = Callable[[str, int, int], None]
 """Called as ``progress(what, done, total)`` when a step advances."""
@@ -92,7 +99,17 @@ class _Stages:
 
     def mark(self, stage: str, figures: dict[str, Any] | None = None) -> None:
         self.done[stage] = figures or {}
+        self.done.get(FAILED, {}).pop(stage, None)
         write_json(self.path, self.done)
+
+    def fail(self, what: str, reason: str) -> None:
+        self.done.setdefault(FAILED, {})[what] = reason
+        write_json(self.path, self.done)
+
+    @property
+    def failed(self) -> dict[str, str]:
+        """What failed (stage, or ``route/run-id``) -> why."""
+        return dict(self.done.get(FAILED, {}))
 
 
 def _world(site: Path, preset: str, cfg: ExperimentConfig) -> dict:
@@ -168,7 +185,7 @@ def _one_repeat(site: str, route: str, run_id: str, rcfg: RepeatConfig) -> dict:
 
 
 def _repeats(
-    site: Path, routes: list[str], n: int, cfg: ExperimentConfig, progress: Progress
+    site: Path, routes: list[str], n: int, cfg: ExperimentConfig, st: _Stages, progress: Progress
 ) -> None:
     import dataclasses
 
@@ -183,20 +200,44 @@ def _repeats(
     progress(f"{site.name}: repeats", done, total)
     if not jobs:
         return
+
+    def finished(job: tuple, error: VirtrError | None) -> None:
+        nonlocal done
+        name = f"{job[1]}/{job[2]}"
+        if error is None:
+            st.mark(name, {})
+        else:
+            st.fail(name, f"{type(error).__name__}: {error}")
+        done += 1
+        progress(f"{site.name}: repeats", done, total)
+
     if cfg.workers == 1:
         for j in jobs:
-            _one_repeat(*j)
-            done += 1
-            progress(f"{site.name}: repeats", done, total)
+            try:
+                _one_repeat(*j)
+                finished(j, None)
+            except VirtrError as e:
+                finished(j, e)
         return
     # spawn, not fork: the parent has OpenMP/BLAS threads that a forked child would deadlock on
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(cfg.workers, total), mp_context=ctx) as pool:
-        futures = [pool.submit(_one_repeat, *j) for j in jobs]
+        futures = {pool.submit(_one_repeat, *j): j for j in jobs}
         for f in as_completed(futures):
-            f.result()
-            done += 1
-            progress(f"{site.name}: repeats", done, total)
+            try:
+                f.result()
+                finished(futures[f], None)
+            except VirtrError as e:
+                finished(futures[f], e)
+
+
+_NEEDS = {
+    "reconstruction": ("world",),
+    "virtual_teach": ("world", "reconstruction"),
+    "ltr_teach": ("world",),
+}
+"""The stages each stage builds on (a failed one skips those after it)."""
+_ROUTE_STAGE = {VIRTUAL_ROUTE: "virtual_teach", LTR_ROUTE: "ltr_teach"}
 
 
 def run_experiment(
@@ -212,7 +253,7 @@ def run_experiment(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "experiment_config.json", config_to_dict(cfg))
-    evaluations = []
+    evaluations, notes = [], []
     for preset, n in zip(cfg.presets, cfg.repeats, strict=True):
         site = out / preset
         site.mkdir(parents=True, exist_ok=True)
@@ -226,15 +267,30 @@ def run_experiment(
             steps.append(("ltr_teach", _ltr_teach, (site, cfg)))
         for k, (name, fn, fargs) in enumerate(steps):
             progress(f"{preset}: {name}", k, len(steps))
-            if name not in st.done:
-                t0 = time.perf_counter()
+            if name in st.done or any(d not in st.done for d in _NEEDS.get(name, ())):
+                continue
+            t0 = time.perf_counter()
+            try:
                 figures = fn(*fargs)
-                st.mark(name, {"wall_s": time.perf_counter() - t0, **_jsonable(figures)})
+            except VirtrError as e:
+                st.fail(name, f"{type(e).__name__}: {e}")
+                continue
+            st.mark(name, {"wall_s": time.perf_counter() - t0, **_jsonable(figures)})
         progress(f"{preset}: teach", len(steps), len(steps))
         routes = [VIRTUAL_ROUTE] + ([LTR_ROUTE] if cfg.ltr else [])
-        _repeats(site, routes, n, cfg, progress)
-        evaluations += [evaluate_route(site, r, label=preset) for r in routes]
-    return write_evaluation(evaluations, out / "evaluation", title="virtr experiment")
+        routes = [r for r in routes if _ROUTE_STAGE[r] in st.done]
+        _repeats(site, routes, n, cfg, st, progress)
+        for route in routes:
+            try:
+                evaluations.append(evaluate_route(site, route, label=preset))
+            except DataError as e:  # e.g. every repeat of the route failed
+                st.fail(f"{route}/evaluation", f"{type(e).__name__}: {e}")
+        notes += [f"{preset} {what} FAILED: {why}" for what, why in st.failed.items()]
+    if not evaluations:
+        raise DataError(
+            "the experiment has nothing to evaluate: " + "; ".join(notes or ["no routes"])
+        )
+    return write_evaluation(evaluations, out / "evaluation", title="virtr experiment", notes=notes)
 
 
 def _jsonable(d: dict) -> dict:

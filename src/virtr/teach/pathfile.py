@@ -50,6 +50,7 @@ from virtr.core import se3
 from virtr.core.errors import ConfigError, DataError
 from virtr.core.types import TeachPath
 from virtr.io.atomic import atomic_open, write_json
+from virtr.io.textrows import numbers, parse_stamp_ns, read_rows, read_tum_rows
 
 TEACH_PATH_FORMAT = "virtr.teach_path/1"
 NATIVE_HEADER = "stamp_ns,r00,r01,r02,tx,r10,r11,r12,ty,r20,r21,r22,tz"
@@ -77,39 +78,12 @@ def _fmt(x: float) -> str:
     return format(float(x), ".17g")
 
 
-def _rows(path: Path) -> list[tuple[int, list[str]]]:
-    """(line number, fields) of the non-empty, non-comment lines; commas or whitespace."""
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read {path}: {exc}; give a readable text file") from None
-    out = []
-    for i, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if not s or s.startswith("#"):
-            continue
-        out.append((i, [f for f in s.replace(",", " ").split() if f]))
-    return out
-
-
 def _is_header(fields: Sequence[str]) -> bool:
     try:
         [float(f) for f in fields]
         return False
     except ValueError:
         return True
-
-
-def _numbers(path: Path, line: int, fields: Sequence[str], n: int, what: str) -> np.ndarray:
-    if len(fields) != n:
-        raise DataError(f"{path} line {line}: expected {n} numbers ({what}), got {len(fields)}")
-    try:
-        v = np.array([float(f) for f in fields])
-    except ValueError:
-        raise DataError(f"{path} line {line}: non-numeric value in {fields}") from None
-    if not np.all(np.isfinite(v)):
-        raise DataError(f"{path} line {line}: NaN or inf value; fix or drop the row")
-    return v
 
 
 def _rigid(path: Path, line: int, T: np.ndarray, tol: float) -> np.ndarray:
@@ -125,21 +99,6 @@ def _rigid(path: Path, line: int, T: np.ndarray, tol: float) -> np.ndarray:
     out[:3, :3] = se3.so3_project(R)
     out[3] = (0.0, 0.0, 0.0, 1.0)
     return out
-
-
-def _parse_stamp_ns(path: Path, line: int, field: str, scale_digits: int) -> int:
-    """Exact integer ns of a decimal string in units of 10^-scale_digits s (0: ns, 9: s)."""
-    try:
-        if scale_digits == 0:
-            return int(field) if field.lstrip("-").isdigit() else int(round(float(field)))
-        whole, _, frac = field.partition(".")
-        if "e" in field.lower() or not (whole.lstrip("-") or "0").isdigit():
-            return int(round(float(field) * 10**scale_digits))
-        ns = int(whole or "0") * 10**scale_digits
-        frac_ns = int((frac + "0" * scale_digits)[:scale_digits] or "0")
-        return ns - frac_ns if field.startswith("-") else ns + frac_ns
-    except ValueError:
-        raise DataError(f"{path} line {line}: bad timestamp {field!r}") from None
 
 
 def check_samples(
@@ -241,7 +200,7 @@ def read_teach_path(
     """
     path = Path(path)
     check = check or PathCheckConfig()
-    rows = _rows(path)
+    rows = read_rows(path)
     if rows and _is_header(rows[0][1]):
         rows = rows[1:]
     if len(rows) < 2:
@@ -253,8 +212,8 @@ def read_teach_path(
                 f"{path} line {line}: expected 13 values (stamp_ns + 12 of a 3x4 pose), got "
                 f"{len(fields)}; is this a reference CSV (use read_reference_csv) or TUM?"
             )
-        stamps.append(_parse_stamp_ns(path, line, fields[0], 0))
-        v = _numbers(path, line, fields[1:], 12, "3x4 pose")
+        stamps.append(parse_stamp_ns(path, line, fields[0], 0))
+        v = numbers(path, line, fields[1:], 12, "3x4 pose")
         T = np.vstack([v.reshape(3, 4), [0.0, 0.0, 0.0, 1.0]])
         T = _rigid(path, line, T, check.rigid_tol)
         poses.append(T if not poses else poses[-1] @ T)
@@ -306,14 +265,14 @@ def read_reference_csv(
     check = check or PathCheckConfig()
     if not rate_hz > 0:
         raise ConfigError(f"rate_hz must be > 0, got {rate_hz}")
-    rows = _rows(path)
+    rows = read_rows(path)
     if rows and _is_header(rows[0][1]):
         rows = rows[1:]
     if len(rows) < 2:
         raise DataError(f"{path}: a teach path needs at least 2 rows")
     poses, lines = [], []
     for line, fields in rows:
-        v = _numbers(path, line, fields, 16, "a 4x4 pose, row-major")
+        v = numbers(path, line, fields, 16, "a 4x4 pose, row-major")
         T = _rigid(path, line, v.reshape(4, 4), check.rigid_tol)
         poses.append(T if not poses else poses[-1] @ T)
         lines.append(line)
@@ -346,22 +305,8 @@ def read_tum(path: str | os.PathLike[str], check: PathCheckConfig | None = None)
     """Read a TUM trajectory (``stamp_s tx ty tz qx qy qz qw``) as a teach path."""
     path = Path(path)
     check = check or PathCheckConfig()
-    rows = _rows(path)
-    stamps, poses, lines = [], [], []
-    for line, fields in rows:
-        v = _numbers(path, line, fields, 8, "stamp_s tx ty tz qx qy qz qw")
-        q = v[[7, 4, 5, 6]]
-        if abs(np.linalg.norm(q) - 1.0) > 1e-3:
-            raise DataError(
-                f"{path} line {line}: quaternion norm {np.linalg.norm(q):.4f} is not 1; "
-                "the file is corrupt or not in TUM order (qx qy qz qw)"
-            )
-        stamps.append(_parse_stamp_ns(path, line, fields[0], 9))
-        poses.append(se3.from_rt(se3.matrix_from_quat_wxyz(q), v[1:4]))
-        lines.append(line)
-    if len(poses) < 2:
+    stamps_ns, T_map, lines = read_tum_rows(path)
+    if len(T_map) < 2:
         raise DataError(f"{path}: a teach path needs at least 2 poses")
-    stamps_ns = np.array(stamps, dtype=np.int64)
-    T_map = np.stack(poses)
     check_samples(str(path), stamps_ns, T_map, lines, check)
     return TeachPath(stamps_ns, T_map)
