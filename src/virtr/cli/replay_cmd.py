@@ -60,6 +60,7 @@ def run_replay_cmd(args: argparse.Namespace) -> int:
     """Read scans (+ poses) -> replay_scans -> files + summary."""
     from virtr.core.types import Scan, TeachPath
     from virtr.io.scan_sequence import (
+        is_bag,
         poses_for_files,
         read_bag_scans,
         read_scan_folder,
@@ -70,8 +71,7 @@ def run_replay_cmd(args: argparse.Namespace) -> int:
 
     src: Path = args.scans
     ref = None
-    is_bag = src.is_file() or (src / "metadata.yaml").is_file()
-    if not is_bag:
+    if not is_bag(src):
         files = scan_files(src)
         stamps = None
         if args.poses is not None:

@@ -130,5 +130,10 @@ def read_scans(source: str | os.PathLike[str], topic: str = "/ouster/points") ->
     """Scans of a ROS 2 bag (a bag file, or a folder with ``metadata.yaml``; ``topic``) or of
     a folder of cloud files."""
     src = Path(source)
-    is_bag = src.is_file() or (src / "metadata.yaml").is_file()
-    return read_bag_scans(src, topic) if is_bag else read_scan_folder(src)
+    return read_bag_scans(src, topic) if is_bag(src) else read_scan_folder(src)
+
+
+def is_bag(source: str | os.PathLike[str]) -> bool:
+    """A ROS 2 bag (a bag file, or a folder with ``metadata.yaml``), not a folder of clouds."""
+    src = Path(source)
+    return src.is_file() or (src / "metadata.yaml").is_file()
