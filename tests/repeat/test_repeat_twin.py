@@ -97,3 +97,19 @@ def test_repeat_config_checks_the_compute_latency() -> None:
     for bad in (-0.05, 2.0):
         with pytest.raises(InputError, match="compute_latency_s"):
             RepeatConfig(compute_latency_s=bad)
+
+
+def test_repeat_command_passes_latency_and_lidar_options(lidar_site, capsys) -> None:
+    from virtr.cli.main import main
+
+    site, _ = lidar_site
+    argv = ["repeat", "--site", str(site), "--route", "short", "--lidar", LIDAR, "--no-graph"]
+    code = main([*argv, "--max-duration", "6", "--compute-latency", "0", "--lidar-in-process"])
+    assert code == 2  # stopped by the time limit, not completed
+    out = capsys.readouterr().out
+    assert "NOT completed: timeout after 6 s" in out
+    run_dir = Path(out.strip().splitlines()[-1].split("-> ")[-1])
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["compute_latency_s"] == 0.0 and cfg["lidar_process"] is False
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert 50 <= s["num_scans"] <= 61  # 10 Hz for 6 s

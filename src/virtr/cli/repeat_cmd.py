@@ -51,6 +51,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="point_to_plane",
         help="registration engine of odometry and localization",
     )
+    p.add_argument(
+        "--compute-latency",
+        type=non_negative_float,
+        default=None,
+        help="s from the end of a sweep until its command acts (default: one LiDAR period, "
+        "0.1; 0: an instant robot)",
+    )
+    p.add_argument(
+        "--lidar-in-process",
+        action="store_true",
+        help="cast the LiDAR in this process (slower; the same scans)",
+    )
     p.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
     p.set_defaults(func=run_repeat_cmd)
 
@@ -90,6 +102,10 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
             seed=args.seed + k,
             max_duration_s=args.max_duration,
             append_to_graph=not args.no_graph,
+            compute_latency_s=base.compute_latency_s
+            if args.compute_latency is None
+            else args.compute_latency,
+            lidar_process=not args.lidar_in_process,
             estimator=est,
             speed=replace_checked(base.speed, cruise_speed_mps=args.cruise),
         )
