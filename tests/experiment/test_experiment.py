@@ -83,6 +83,32 @@ def test_markers_required_but_absent(experiment: Path, tmp_path: Path) -> None:
         evaluate_route(site, "ltr", require_markers=True)
 
 
+def test_runs_stopped_before_any_marking_give_a_partial_report(
+    experiment: Path, tmp_path: Path
+) -> None:
+    import numpy as np
+
+    site = tmp_path / "site"
+    shutil.copytree(experiment / "parking", site)
+    for run in ("repeat-001", "repeat-002"):  # both stopped within their first metre
+        log = site / "runs" / "virtr" / run / "log.npz"
+        with np.load(log) as z:
+            arrays = {k: z[k][:5] for k in z.files}
+        np.savez(log, **arrays)
+        summary = site / "runs" / "virtr" / run / "summary.json"
+        s = json.loads(summary.read_text())
+        summary.write_text(json.dumps(s | {"completed": False, "stop_reason": "lost"}))
+    ev = evaluate_route(site, "virtr")
+    assert ev.markers is None  # no marker error, and no exception
+    assert {h["markings_reached"] for h in ev.health.values()} == {0}
+    assert (
+        main(["evaluate", "--site", str(site), "--route", "virtr", "--out", str(tmp_path / "e")])
+        == 0
+    )
+    report = (tmp_path / "e" / "report.html").read_text()
+    assert "NOT completed (lost)" in report and "reached 0 markings" in report
+
+
 def test_cli_evaluate_labels(experiment: Path, capsys) -> None:
     out = experiment / "eval2"
     rc = main(

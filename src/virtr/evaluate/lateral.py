@@ -37,6 +37,10 @@ from virtr.evaluate.result import Result
 from virtr.evaluate.stats import Stats, compute_stats
 
 
+class NoOverlapError(InputError):
+    """Two repeats share no stretch of the route to compare (e.g. one stopped early)."""
+
+
 @dataclass(frozen=True)
 class LateralConfig:
     """How repeat samples are associated with the teach path.
@@ -331,8 +335,8 @@ def repeat_deviation(
     stretch excluded) are left out.
 
     Raises:
-        InputError: the results come from different routes or teach paths, a bad spacing, or
-            no overlap.
+        InputError: the results come from different routes or teach paths, or a bad spacing.
+        NoOverlapError: the repeats share no stretch of the route (e.g. one stopped early).
     """
     if not spacing_m > 0 or not max_gap_m > 0:
         raise InputError(f"spacing_m and max_gap_m must be > 0, got {spacing_m}, {max_gap_m}")
@@ -353,7 +357,7 @@ def repeat_deviation(
     sb, lb = _profile(b)
     lo, hi = max(sa[0], sb[0]), min(sa[-1], sb[-1])
     if hi < lo:
-        raise InputError(
+        raise NoOverlapError(
             f"the repeats cover disjoint stretches of the route ([{sa[0]:.1f}, {sa[-1]:.1f}] "
             f"and [{sb[0]:.1f}, {sb[-1]:.1f}] m); nothing to compare"
         )
@@ -362,7 +366,7 @@ def repeat_deviation(
     ok = (_bracket_gap(sa, g) <= max_gap_m) & (_bracket_gap(sb, g) <= max_gap_m)
     g = g[ok]
     if len(g) == 0:
-        raise InputError(f"no grid point has samples of both repeats within {max_gap_m} m")
+        raise NoOverlapError(f"no grid point has samples of both repeats within {max_gap_m} m")
     ya, yb = np.interp(g, sa, la), np.interp(g, sb, lb)
     dev = yb - ya
     return RepeatDeviationResult(

@@ -137,6 +137,11 @@ def write_evaluation(
                 f" ({v['stop_reason'] or 'no stop'}); localized "
                 f"{v['localized_fraction'] * 100:.0f} % of scans, {v['lost_scans']} lost"
                 + (f"; weak localization (no accepted registration) along {where}" if where else "")
+                + (
+                    f"; reached {v['markings_reached']} markings"
+                    if v.get("markings_reached") is not None and not v["completed"]
+                    else ""
+                )
                 + (f"; why: {v['localization_rejected']}" if v["localization_rejected"] else "")
             )
     return write_report(

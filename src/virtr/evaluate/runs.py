@@ -17,6 +17,7 @@ is refused with a message naming it: tables never silently mix routes.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from dataclasses import dataclass
@@ -26,7 +27,12 @@ from typing import Any
 import numpy as np
 
 from virtr.core.errors import DataError, InputError
-from virtr.evaluate.lateral import LateralErrorResult, lateral_error, repeat_deviation
+from virtr.evaluate.lateral import (
+    LateralErrorResult,
+    NoOverlapError,
+    lateral_error,
+    repeat_deviation,
+)
 from virtr.evaluate.markers import MarkerErrorResult, marker_error
 
 MODALITY = {"recon": "VirT&R", "lidar": "LT&R"}
@@ -195,6 +201,7 @@ def evaluate_route(
     if marks is None and require_markers:
         raise InputError(f"site {site} has no ground markings; marker evaluation needs them")
     mk = None
+    reached: dict[str, int] = {}
     if marks is not None and meas:
         ids, xy_true = marks
         xyz = np.column_stack([xy_true, np.zeros(len(xy_true))])
@@ -215,7 +222,9 @@ def evaluate_route(
             xy = r.T_world_base_true[:, :2, 3]
             rr = virtual_ruler(xy, np.arange(len(xy), dtype=np.int64), ids, xy_true)
             offs.append(np.where(rr.beyond_end, np.nan, rr.offset_m)[keep])
-        if keep.any() and offs:
+            reached[r.run_id] = int(np.isfinite(offs[-1]).sum())
+        # a repeat stopped before the first marking measures none: no marker error then
+        if keep.any() and any(reached.values()):
             mk = marker_error(
                 teach_r.offset_m[keep],
                 np.array(offs),
@@ -224,7 +233,11 @@ def evaluate_route(
                 route=label,
             )
     base = meas if meas else est
-    devs = tuple(repeat_deviation(a, b) for a, b in zip(base[:-1], base[1:], strict=True))
+    devs = []
+    for a, b in zip(base[:-1], base[1:], strict=True):
+        # one of them stopped before the other began: nothing to compare
+        with contextlib.suppress(NoOverlapError):
+            devs.append(repeat_deviation(a, b))
     health = {
         r.run_id: {
             "completed": bool(r.summary.get("completed")),
@@ -234,10 +247,11 @@ def evaluate_route(
             "dead_reckoning_scans": int(np.sum(r.status == 1)),
             "weak_localization_m": weak_stretches_m(r.status, r.arc_length_m),
             "localization_rejected": r.summary.get("localization_rejected", {}),
+            "markings_reached": reached.get(r.run_id),
         }
         for r in runs
     }
     length = float(np.linalg.norm(np.diff(T_teach[:, :2, 3], axis=0), axis=1).sum())
     return RouteEvaluation(
-        route, MODALITY.get(source, source), label, length, runs, est, meas, mk, devs, health
+        route, MODALITY.get(source, source), label, length, runs, est, meas, mk, tuple(devs), health
     )

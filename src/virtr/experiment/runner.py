@@ -283,7 +283,7 @@ def run_experiment(
         for route in routes:
             try:
                 evaluations.append(evaluate_route(site, route, label=preset))
-            except DataError as e:  # e.g. every repeat of the route failed
+            except VirtrError as e:  # e.g. every repeat of the route failed
                 st.fail(f"{route}/evaluation", f"{type(e).__name__}: {e}")
         notes += [f"{preset} {what} FAILED: {why}" for what, why in st.failed.items()]
     if not evaluations:

@@ -113,8 +113,7 @@ class HealthMonitor:
         c = self.config
         max_t = c.initial_translation_change_m if initializing else c.max_translation_change_m
         max_r = c.initial_rotation_change_deg if initializing else c.max_rotation_change_deg
-        if not converged:
-            return "registration did not converge"
+        # the scene's causes first: a degenerate or half-matched scan does not converge either
         if not matched_ratio > c.min_matched_ratio:
             return f"matched ratio {matched_ratio:.2f} <= {c.min_matched_ratio:.2f}"
         if not min_eigenvalue >= c.min_hessian_eigenvalue:
@@ -122,6 +121,8 @@ class HealthMonitor:
                 f"degenerate scene: smallest Hessian eigenvalue {min_eigenvalue:.3g} < "
                 f"{c.min_hessian_eigenvalue:.3g}"
             )
+        if not converged:
+            return "registration did not converge"
         if translation_change_m > max_t:
             return f"jump of {translation_change_m:.2f} m from the prior"
         if rotation_change_deg > max_r:

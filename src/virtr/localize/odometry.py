@@ -335,7 +335,11 @@ class LidarOdometry:
         """Why a scan-to-map registration must not be used, or None."""
         cfg = self.config
         if not res.converged:
-            return f"registration did not converge ({res.iterations} iterations)"
+            return (
+                f"registration did not converge ({res.iterations} iterations; smallest Hessian "
+                f"eigenvalue {float(res.hessian_eigenvalues[0]):.2g}, small in a feature-poor "
+                "scene)"
+            )
         if res.matched_ratio < cfg.min_matched_ratio:
             return f"matched ratio {res.matched_ratio:.2f} < {cfg.min_matched_ratio:.2f}"
         if res.inlier_ratio < cfg.min_inlier_ratio:
