@@ -6,7 +6,7 @@ Builds a coarse ``parking`` world, flies a small survey (nadir grid at 35 m + an
 the points exported, and the accuracy against the ground-truth mesh (cloud-to-mesh distance).
 
 Needs nerfstudio in its own environment (docs/nerfstudio.md). Run:
-``python benchmarks/bench_nerfstudio_cpu.py --ns-bin /work/nsvenv/bin [--iterations 300]``
+``python benchmarks/bench_nerfstudio_cpu.py --ns-bin /work/nsvenv/bin [--iterations 2000]``
 """
 
 from __future__ import annotations
@@ -50,34 +50,23 @@ def make_site(site: Path, width_px: int = 640, height_px: int = 360) -> dict[str
 
 
 def cloud_to_truth_m(site: Path, points_m: np.ndarray) -> dict[str, float]:
-    """Distance of reconstructed points to the ground-truth mesh (Open3D raycasting scene)."""
-    try:
-        from virtr.reconstruct.accuracy import evaluate_recon  # another stage's evaluator
-
-        return dict(evaluate_recon(site))
-    except Exception:
-        pass
-    import open3d as o3d
-
+    """Accuracy of the site-frame cloud against the site's ground-truth world (metres):
+    median / p90 cloud-to-mesh distance, outlier share (> 0.3 m) and route completeness."""
+    from virtr.reconstruct.accuracy import evaluate_recon
     from virtr.world import load_world
 
-    mesh = load_world(site).mesh
-    scene = o3d.t.geometry.RaycastingScene()
-    tm = o3d.t.geometry.TriangleMesh()
-    tm.vertex.positions = o3d.core.Tensor(np.asarray(mesh.vertices_m, np.float32))
-    tm.triangle.indices = o3d.core.Tensor(np.asarray(mesh.triangles, np.int32))
-    scene.add_triangles(tm)
-    d = scene.compute_distance(o3d.core.Tensor(points_m.astype(np.float32))).numpy()
-    return {"median_m": float(np.median(d)), "p90_m": float(np.percentile(d, 90)),
-            "within_0.5m": float(np.mean(d < 0.5))}  # fmt: skip
+    acc = evaluate_recon(points_m, load_world(site))
+    keys = ("accuracy_median_m", "accuracy_p90_m", "outlier_fraction", "completeness_route")
+    return {k: float(acc[k]) for k in keys}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ns-bin", default=None, help="folder of ns-train etc. (default: PATH)")
-    ap.add_argument("--iterations", type=int, default=300)
+    ap.add_argument("--iterations", type=int, default=2000)
     ap.add_argument("--keep", type=Path, default=None, help="write the site here and keep it")
     ap.add_argument("--no-mesh", action="store_true")
+    ap.add_argument("--reuse", action="store_true", help="keep the --keep site's survey and SfM")
     args = ap.parse_args()
 
     from virtr.reconstruct.nerfstudio_backend import CPU_SMOKE, run_nerfstudio_backend
@@ -89,14 +78,23 @@ def main() -> None:
     )  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         site = args.keep or Path(tmp) / "site"
-        pre = make_site(site)
-        print("site: " + ", ".join(f"{k} {v:.3g}" for k, v in pre.items()))
+        if args.reuse and (site / "sfm" / "report.json").is_file():
+            print(f"site: reusing {site} (survey and SfM)")
+        else:
+            pre = make_site(site)
+            print("site: " + ", ".join(f"{k} {v:.3g}" for k, v in pre.items()))
         res = run_nerfstudio_backend(site, cfg)
         print(f"nerfstudio on {res.device} ({res.implementation}), {args.iterations} iterations")
         print("seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in res.timings_s.items()))
+        it = res.timings_s["train"] / args.iterations
+        print(f"train {it:.3f} s/iteration (setup included), {1 / it:.1f} it/s")
         print(f"points {res.num_points}, mesh vertices {res.num_mesh_vertices}")
-        acc = cloud_to_truth_m(site, load_recon(site).recon.points_m)
-        print("accuracy vs truth: " + ", ".join(f"{k} {v:.3f}" for k, v in acc.items()))
+        recon = load_recon(site).recon
+        acc = cloud_to_truth_m(site, recon.points_m)
+        print("cloud accuracy vs truth: " + ", ".join(f"{k} {v:.3f}" for k, v in acc.items()))
+        if recon.mesh is not None:
+            acc = cloud_to_truth_m(site, recon.mesh.vertices_m)
+            print("mesh vertices vs truth: " + ", ".join(f"{k} {v:.3f}" for k, v in acc.items()))
 
 
 if __name__ == "__main__":

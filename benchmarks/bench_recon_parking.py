@@ -5,7 +5,9 @@ so a long run can be resumed or the MVS stage re-tuned alone):
 
 1. build the ``parking`` world (seed 0) and save it as the site's truth;
 2. fly the survey (default density 0.05: ~290 photos at 960 x 540, 51 % nadir forward overlap);
-3. ``run_sfm`` (SIFT at native size, spatial GPS matching) -> georegistered SITE/sfm;
+3. ``run_sfm`` (SIFT at native size, <= 2048 features, spatial GPS matching with 15
+   neighbours, incremental mapper with a bounded bundle-adjustment budget, intrinsics held at
+   the survey camera's exact EXIF values) -> georegistered SITE/sfm;
 4. ``run_mvs`` (SGBM on rectified neighbour pairs, multi-view filter, fusion, mesh) -> SITE/recon;
 5. accuracy of the fused cloud against the true mesh: median / p90 cloud-to-truth distance
    and completeness of the ground within 3 m of the default route
@@ -98,6 +100,9 @@ def main() -> None:
     ap.add_argument("--site", type=Path, default=None, help="site folder to write (and keep)")
     ap.add_argument("--reuse", action="store_true", help="skip stages whose outputs exist")
     ap.add_argument("--stop-after", choices=("survey", "sfm", "mvs"), default=None)
+    ap.add_argument("--max-features", type=int, default=2048, help="SIFT features per photo")
+    ap.add_argument("--neighbors", type=int, default=15, help="spatial matcher neighbours")
+    ap.add_argument("--mapper", choices=("incremental", "global"), default="incremental")
     ap.add_argument("--mvs-scale", type=float, default=None, help="MvsConfig.image_scale")
     ap.add_argument(
         "--oracle-poses", action="store_true",
@@ -136,9 +141,12 @@ def main() -> None:
 
     t0 = time.perf_counter()
     if not (args.reuse and (site / "sfm" / "report.json").is_file()):
+        # intrinsics stay at the survey's exact EXIF pinhole (auto: survey_summary.json);
+        # the bundle-adjustment budget is SfmConfig's bounded default
         cfg = SfmConfig(
-            max_image_size_px=960, max_num_features=4096, matcher="spatial",
-            spatial_max_neighbors=15, spatial_max_distance_m=40.0,
+            max_image_size_px=960, max_num_features=args.max_features, matcher="spatial",
+            spatial_max_neighbors=args.neighbors, spatial_max_distance_m=40.0,
+            mapper=args.mapper,
         )  # fmt: skip
         r = run_sfm(site, cfg)
         print("sfm:", r.summary().replace("\n", "\n  "))

@@ -116,7 +116,7 @@ def test_commands_cpu_and_gpu():
     assert cpu[:2] == ["ns-train", "nerfacto"]
     for a, b in [("--machine.device-type", "cpu"), ("--pipeline.model.implementation", "torch"),
                  ("--viewer.quit-on-train-completion", "True"), ("--vis", "tensorboard"),
-                 ("--mixed-precision", "False"), ("--max-num-iterations", "300")]:  # fmt: skip
+                 ("--mixed-precision", "False"), ("--max-num-iterations", "400")]:  # fmt: skip
         assert cpu[cpu.index(a) + 1] == b
     assert cpu[-7:-5] == ["nerfstudio-data", "--data"]
     gpu = train_command(NerfstudioConfig(), Path("d"), Path("o"), "cuda", "tcnn")
@@ -145,7 +145,8 @@ def _ns_bin_dir() -> str | None:
 
 @pytest.mark.slow
 def test_end_to_end_cpu(tmp_path):
-    """Twin world -> survey -> SfM -> nerfacto (CPU, 200 iterations) -> SITE/recon."""
+    """Twin world -> survey -> SfM -> nerfacto (CPU, 400 iterations) -> cloud + mesh in
+    SITE/recon, in the metric site frame (~6 min niced on 2 shared cores)."""
     bin_dir = _ns_bin_dir()
     if bin_dir is None:
         pytest.skip("nerfstudio is not installed (pip install virtr[nerf]; set VIRTR_NS_BIN)")
@@ -158,7 +159,7 @@ def test_end_to_end_cpu(tmp_path):
 
     site = tmp_path / "site"
     make_site(site)
-    cfg = dataclasses.replace(CPU_SMOKE, ns_bin_dir=bin_dir, max_num_iterations=200)
+    cfg = dataclasses.replace(CPU_SMOKE, ns_bin_dir=bin_dir)
     res = run_nerfstudio_backend(site, cfg)
     loaded = load_recon(site)
     assert loaded.recon.backend == "nerfstudio" and res.num_points == len(loaded.recon.points_m)
@@ -167,3 +168,33 @@ def test_end_to_end_cpu(tmp_path):
     p = loaded.recon.points_m
     assert np.all(np.abs(np.median(p[:, :2], axis=0)) < 30.0)
     assert abs(np.median(p[:, 2])) < 5.0
+    # the Poisson mesh came back through the same inverse transform
+    assert res.num_mesh_vertices > 1000 and loaded.recon.mesh is not None
+    v = loaded.recon.mesh.vertices_m
+    assert np.all(np.abs(np.median(v[:, :2], axis=0)) < 30.0)
+    assert abs(np.median(v[:, 2])) < 5.0
+
+
+def test_export_box_is_the_sfm_box_in_the_nerfstudio_frame(tmp_path):
+    """Points inside / outside the COLMAP-frame box stay inside / outside nerfstudio's oriented
+    box (nerfstudio's test: R_box^T (p_ns - centre) within +-sides / 2)."""
+    from virtr.reconstruct.nerfstudio_backend import box_to_ns_obb, rpy_matrix
+
+    path, R, t, s = _dataparser_json(tmp_path, seed=5)
+    T, scale = read_dataparser_transforms(path)
+    box = np.array([[-40.0, -25.0, -3.0], [35.0, 30.0, 12.0]])
+    centre, rpy, sides = box_to_ns_obb(box, T, scale)
+    np.testing.assert_allclose(rpy_matrix(rpy), R, atol=1e-9)
+    rng = np.random.default_rng(6)
+    p = rng.uniform(box[0] - 10.0, box[1] + 10.0, size=(4000, 3))
+    inside = np.all((p > box[0]) & (p < box[1]), axis=1)
+    q = (colmap_to_ns(p, T, scale) - np.array(centre)) @ rpy_matrix(rpy)
+    np.testing.assert_array_equal(np.all(np.abs(q) < np.array(sides) / 2, axis=1), inside)
+    assert 0.2 < inside.mean() < 0.8
+    cloud, mesh = export_commands(
+        NerfstudioConfig(), Path("c.yml"), Path("e"), (centre, rpy, sides)
+    )
+    for cmd in (cloud, mesh):
+        i = cmd.index("--obb-scale")
+        np.testing.assert_allclose([float(x) for x in cmd[i + 1 : i + 4]], sides, rtol=1e-8)
+        assert "--obb-center" in cmd and "--obb-rotation" in cmd

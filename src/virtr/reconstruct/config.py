@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from virtr.core.errors import ConfigError
 
 MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
+MAPPERS = ("incremental", "global")
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,34 @@ class SfmConfig:
     camera_model: str = "SIMPLE_RADIAL"
     """COLMAP camera model; one camera per distinct (size, EXIF) group of photos."""
 
+    mapper: str = "incremental"
+    """Pose solver: "incremental" (COLMAP's incremental mapper: registers one image at a time
+    with local and periodic global bundle adjustment; robust, the default) or "global"
+    (GLOMAP, built into pycolmap >= 3.12: rotation averaging, then global positioning and
+    one bundle adjustment; faster on large connected sets, but an image with few matches can
+    be placed far off, which georegistration then reports as a GPS outlier)."""
+
+    refine_intrinsics: bool | None = None
+    """Refine focal length and distortion in bundle adjustment. None (auto): refine, unless
+    the photos were rendered by ``virtr survey`` (SITE/images/survey_summary.json exists: an
+    exact pinhole whose EXIF focal length is exact). Refining them on nadir photos of a
+    nearly flat scene is ill-posed (focal length trades against flying height) and made the
+    incremental mapper's bundle adjustment collapse on the twin's parking survey."""
+
+    ba_global_ratio: float = 1.4
+    """The incremental mapper runs a global bundle adjustment each time the registered
+    images or the 3D points have grown by this factor since the last one (COLMAP's default
+    1.1 runs ~50 on 300 photos; 1.4 about 17, same accuracy on the twin's surveys). >= 1.01."""
+
+    ba_global_max_iterations: int = 25
+    """Most Levenberg-Marquardt iterations of one global bundle adjustment (-1: unlimited)."""
+
+    ba_local_max_iterations: int = 15
+    """Most iterations of one local bundle adjustment after each registration (-1: unlimited)."""
+
+    ba_global_max_refinements: int = 2
+    """Global adjustment + re-triangulation + filtering rounds per global refinement."""
+
     min_model_images: int = 3
     """Smallest connected component the mapper keeps (components are reported)."""
 
@@ -92,6 +121,16 @@ class SfmConfig:
     def __post_init__(self) -> None:
         if self.matcher not in MATCHERS:
             raise ConfigError(f"matcher must be one of {MATCHERS}, got {self.matcher!r}")
+        if self.mapper not in MAPPERS:
+            raise ConfigError(f"mapper must be one of {MAPPERS}, got {self.mapper!r}")
+        if not self.ba_global_ratio >= 1.01:
+            raise ConfigError(f"ba_global_ratio must be >= 1.01, got {self.ba_global_ratio}")
+        for name in ("ba_global_max_iterations", "ba_local_max_iterations"):
+            v = getattr(self, name)
+            if v != -1 and v < 1:
+                raise ConfigError(f"{name} must be -1 (unlimited) or >= 1, got {v}")
+        if self.ba_global_max_refinements < 1:
+            raise ConfigError("ba_global_max_refinements must be >= 1")
         if self.on_corrupt not in ("skip", "error"):
             raise ConfigError(f"on_corrupt must be 'skip' or 'error', got {self.on_corrupt!r}")
         if self.max_image_size_px != -1 and self.max_image_size_px < 64:

@@ -12,7 +12,8 @@ see docs/nerfstudio.md). The recipe of :func:`run_nerfstudio_backend`:
 3. ``ns-train nerfacto`` (``--machine.device-type cpu --pipeline.model.implementation torch``
    without CUDA), every image in the training set, ``--vis tensorboard``;
 4. ``ns-export pointcloud`` and ``ns-export poisson`` (vertex-coloured Poisson mesh), both in
-   the nerfstudio frame unless ``save_world_frame`` (then the cloud only is in the COLMAP frame);
+   the nerfstudio frame unless ``save_world_frame`` (then the cloud only is in the COLMAP frame),
+   both sampling only inside the SfM model's box (``--obb-*``, :func:`box_to_ns_obb`);
 5. map cloud, normals and mesh back with the inverse of dataparser_transforms.json
    (:func:`ns_to_colmap`), crop to the SfM model's box, and :func:`write_recon`.
 
@@ -147,19 +148,23 @@ class NerfstudioConfig:
 
 
 CPU_SMOKE = NerfstudioConfig(
-    max_num_iterations=300,
+    max_num_iterations=400,
     device="cpu",
     implementation="torch",
-    train_num_rays_per_batch=512,
+    train_num_rays_per_batch=256,
     model_args=(
-        "--pipeline.model.log2-hashmap-size", "15",
-        "--pipeline.model.num-levels", "12",
-        "--pipeline.model.max-res", "512",
-        "--pipeline.model.num-proposal-samples-per-ray", "64", "32",
-        "--pipeline.model.num-nerf-samples-per-ray", "24",
+        "--pipeline.model.log2-hashmap-size", "14",
+        "--pipeline.model.num-levels", "8",
+        "--pipeline.model.max-res", "256",
+        "--pipeline.model.hidden-dim", "32",
+        "--pipeline.model.hidden-dim-color", "32",
+        "--pipeline.model.num-proposal-iterations", "1",
+        "--pipeline.model.num-proposal-samples-per-ray", "48",
+        "--pipeline.model.num-nerf-samples-per-ray", "16",
+        "--pipeline.model.camera-optimizer.mode", "off",
     ),
-    cloud_num_points=100_000,
-    mesh_num_points=100_000,
+    cloud_num_points=50_000,
+    mesh_num_points=50_000,
 )  # fmt: skip
 """A CPU preset for tests and benchmarks: a small nerfacto, a few hundred iterations."""
 
@@ -273,6 +278,51 @@ def crop_box(
     lo = np.percentile(reference, 1, axis=0) - margin_m
     hi = np.percentile(reference, 99, axis=0) + margin_m
     return np.all((points >= lo) & (points <= hi), axis=1), np.stack([lo, hi])
+
+
+def box_to_ns_obb(
+    box: np.ndarray, transform: np.ndarray, scale: float
+) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """nerfstudio's oriented box (``--obb-center``, ``--obb-rotation``, ``--obb-scale``) of an
+    axis-aligned COLMAP-frame box, so ``ns-export`` samples only points inside it.
+
+    With ``p_ns = s (R p + t)`` a box ``lo <= p <= hi`` becomes the box of centre
+    ``s (R c + t)`` (``c = (lo + hi) / 2``), rotation R and side lengths ``s (hi - lo)`` in the
+    nerfstudio frame. The rotation is given as nerfstudio's roll-pitch-yaw, radians
+    (``R = Rz(yaw) Ry(pitch) Rx(roll)``, viser's ``SO3.from_rpy_radians``).
+
+    Args:
+        box: (2, 3) lo / hi corners in the COLMAP (= site) frame, metres.
+        transform: (3, 4) ``[R | t]`` of dataparser_transforms.json (R a rotation).
+        scale: its ``scale``.
+
+    Returns:
+        (centre (3,), rpy (3,), side lengths (3,)), all in nerfstudio units, as float tuples.
+    """
+    lo, hi = np.asarray(box, np.float64)
+    R = np.asarray(transform, np.float64)[:, :3]
+    U, _, Vt = np.linalg.svd(R)  # nearest rotation (the file stores float32 values)
+    R = U @ Vt
+    centre = colmap_to_ns(0.5 * (lo + hi), transform, scale)[0]
+    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    sides = scale * (hi - lo)
+    return (
+        tuple(float(x) for x in centre),
+        (float(roll), float(pitch), float(yaw)),
+        tuple(float(x) for x in sides),
+    )
+
+
+def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    """(3, 3) ``Rz(yaw) Ry(pitch) Rx(roll)`` of nerfstudio's roll-pitch-yaw, radians."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
 
 
 # --- the subprocesses -------------------------------------------------------------------------
@@ -466,10 +516,24 @@ def train_command(
     return cmd
 
 
-def export_commands(config: NerfstudioConfig, cfg_yml: Path, export: Path) -> list[list[str]]:
-    """The ns-export pointcloud (and poisson) argument lists."""
+def export_commands(
+    config: NerfstudioConfig,
+    cfg_yml: Path,
+    export: Path,
+    obb: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None,
+) -> list[list[str]]:
+    """The ns-export pointcloud (and poisson) argument lists.
+
+    ``obb``: (centre, rpy, sides) of :func:`box_to_ns_obb`; both exports then sample points
+    only inside it (without it the point cloud also keeps floaters far outside the scene and
+    the Poisson export its default unit box)."""
     common = ["--load-config", str(cfg_yml), "--normal-method", "open3d",
               "--remove-outliers", str(config.remove_outliers)]  # fmt: skip
+    if obb is not None:
+        for flag, values in zip(
+            ("--obb-center", "--obb-rotation", "--obb-scale"), obb, strict=True
+        ):
+            common += [flag, *(f"{v:.9g}" for v in values)]
     cloud = ["ns-export", "pointcloud", *common, "--output-dir", str(export / "cloud"),
              "--num-points", str(config.cloud_num_points),
              "--save-world-frame", str(config.save_world_frame)]  # fmt: skip
@@ -576,13 +640,18 @@ def run_nerfstudio_backend(
     # 3. nerfacto
     step("train", train_command(config, data, outputs, device, impl))
     run_dir = outputs / "site" / "nerfacto" / "run"
-    # 4. exports
-    cmds = export_commands(config, run_dir / "config.yml", export)
+    # 4. exports, sampled inside the SfM box (mapped into the nerfstudio frame)
+    T, s = read_dataparser_transforms(run_dir / "dataparser_transforms.json")
+    ref = _sfm_points(site) if config.crop_margin_m is not None else None
+    obb = None
+    if ref is not None:
+        _, box = crop_box(ref[:1], ref, config.crop_margin_m)
+        obb = box_to_ns_obb(box, T, s)
+    cmds = export_commands(config, run_dir / "config.yml", export, obb)
     step("export_cloud", cmds[0])
     if config.mesh:
         step("export_mesh", cmds[1])
     # 5. back to the site frame
-    T, s = read_dataparser_transforms(run_dir / "dataparser_transforms.json")
     pts_ns, nrm_ns, colors = read_cloud_ply(export / "cloud" / "point_cloud.ply")
     mesh_v = mesh_f = mesh_c = None
     if config.mesh:
@@ -591,7 +660,6 @@ def run_nerfstudio_backend(
         pts_ns, nrm_ns, mesh_v, T, s, cloud_in_world_frame=config.save_world_frame
     )
     crop = None
-    ref = _sfm_points(site) if config.crop_margin_m is not None else None
     if ref is not None:
         keep, crop = crop_box(pts, ref, config.crop_margin_m)
         pts, colors = pts[keep], None if colors is None else colors[keep]
@@ -622,6 +690,9 @@ def run_nerfstudio_backend(
         "dataparser_scale": s,
         "frame_mapping": "p_site = p_colmap = R^-1 (p_ns / s - t); SITE/sfm is georegistered",
         "crop_box_m": None if crop is None else crop.tolist(),
+        "export_obb_ns": None
+        if obb is None
+        else {"centre": obb[0], "rpy_rad": obb[1], "sides": obb[2]},
         "work_dir": str(work),
     }
     figures = {

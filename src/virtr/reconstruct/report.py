@@ -38,6 +38,9 @@ class SfmResult:
         gps_rms_m / gps_median_m / gps_max_m: over GPS inliers, metres (NaN without GPS).
         elapsed_s: wall time of the run, seconds.
         warnings: plain-language notes (scale unknown, images left out, outliers, ...).
+        mapper: the pose solver used, "incremental" or "global".
+        intrinsics_refined: whether bundle adjustment refined focal length and distortion.
+        stage_s: wall time, seconds, of the stages "extract", "match", "map", "georegister".
     """
 
     sfm_dir: Path
@@ -60,6 +63,9 @@ class SfmResult:
     gps_max_m: float
     elapsed_s: float
     warnings: tuple[str, ...]
+    mapper: str = "incremental"
+    intrinsics_refined: bool = True
+    stage_s: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """A JSON-ready dict (NaN becomes None)."""
@@ -85,6 +91,13 @@ class SfmResult:
             f"registered {self.images_registered}/{self.images_total} images, "
             f"{self.num_points3D} points, reprojection {self.mean_reprojection_error_px:.3f} px",
         ]
+        if self.stage_s:
+            lines.append(
+                f"{self.mapper} mapper, intrinsics "
+                + ("refined" if self.intrinsics_refined else "fixed")
+                + "; seconds "
+                + ", ".join(f"{k} {v:.0f}" for k, v in self.stage_s.items())
+            )
         if self.alignment == "gps":
             lines.append(
                 f"GPS residual RMS {self.gps_rms_m:.2f} m, median {self.gps_median_m:.2f} m, "

@@ -5,7 +5,10 @@ The recipe of :func:`run_sfm`:
 1. scan SITE/images: skip (or refuse) photos that do not decode, read EXIF GPS;
 2. SIFT features (CPU, images capped at ``max_image_size_px``), focal priors from EXIF;
 3. match pairs: exhaustive for small sets, spatial (GPS) or sequential for large ones;
-4. incremental mapping; every connected component is reported, the largest is kept;
+4. incremental mapping with a bounded bundle-adjustment budget (or GLOMAP's global mapper,
+   ``mapper="global"``); intrinsics are refined for real photos and held at their exact
+   EXIF values for the twin's rendered ones; every connected component is reported, the
+   largest is kept;
 5. georegister: EXIF GPS -> site ENU (origin from SITE/site.json, or the GPS centroid written
    there), robust Sim(3) of the camera centres -> the model is metric and z-up in the map
    frame. Without GPS: align to ``reference_cloud`` if given, else scale stays unknown;
@@ -127,21 +130,54 @@ def _match(db: Path, strategy: str, config: SfmConfig) -> None:
         pycolmap.match_spatial(db, pairing_options=p, **common)
 
 
-def _map(db: Path, images: Path, out: Path, config: SfmConfig) -> list:
-    """Every model the incremental mapper built, largest (images, then points) first."""
+def refine_intrinsics(images: Path, config: SfmConfig) -> bool:
+    """Whether bundle adjustment refines focal length and distortion (see the config field)."""
+    if config.refine_intrinsics is not None:
+        return config.refine_intrinsics
+    return not (images / "survey_summary.json").is_file()
+
+
+def _map(db: Path, images: Path, out: Path, config: SfmConfig, refine: bool) -> list:
+    """Every model the mapper built, largest (images, then points) first.
+
+    Args:
+        db: the COLMAP database with features and verified matches.
+        images: the photo folder.
+        out: an empty folder for the mapper's models (out/0, out/1, ...).
+        config: the stage's options (mapper, bundle-adjustment budget, seeds, threads).
+        refine: refine focal length and distortion in bundle adjustment.
+    """
     import pycolmap
 
-    o = pycolmap.IncrementalPipelineOptions()
-    o.num_threads = config.num_threads
-    o.random_seed = config.seed
-    o.min_model_size = config.min_model_images
-    o.multiple_models = True
-    o.mapper.abs_pose_min_num_inliers = config.abs_pose_min_num_inliers
-    o.triangulation.ignore_two_view_tracks = not config.keep_two_view_tracks
     out.mkdir(parents=True, exist_ok=True)
-    recs = pycolmap.incremental_mapping(db, images, out, options=o)
+    if config.mapper == "global":
+        g = pycolmap.GlobalPipelineOptions()
+        g.num_threads = config.num_threads
+        g.random_seed = config.seed
+        g.min_model_size = config.min_model_images
+        g.multiple_models = True
+        ba = g.mapper.bundle_adjustment
+        ba.refine_focal_length = ba.refine_extra_params = refine
+        ba.ceres.use_gpu = False
+        g.mapper.global_positioning.use_gpu = False
+        recs = pycolmap.global_mapping(db, images, out, options=g)
+    else:
+        o = pycolmap.IncrementalPipelineOptions()
+        o.num_threads = config.num_threads
+        o.random_seed = config.seed
+        o.min_model_size = config.min_model_images
+        o.multiple_models = True
+        o.mapper.abs_pose_min_num_inliers = config.abs_pose_min_num_inliers
+        o.triangulation.ignore_two_view_tracks = not config.keep_two_view_tracks
+        o.ba_refine_focal_length = o.ba_refine_extra_params = refine
+        o.mapper.abs_pose_refine_focal_length = o.mapper.abs_pose_refine_extra_params = refine
+        o.ba_global_frames_ratio = o.ba_global_points_ratio = config.ba_global_ratio
+        o.ba_global_max_num_iterations = config.ba_global_max_iterations
+        o.ba_local_max_num_iterations = config.ba_local_max_iterations
+        o.ba_global_max_refinements = config.ba_global_max_refinements
+        recs = pycolmap.incremental_mapping(db, images, out, options=o)
     # read back from disk: the in-memory models also hold every unregistered database image
-    models = [pycolmap.Reconstruction(out / str(k)) for k in recs]
+    models = [pycolmap.Reconstruction(out / str(k)) for k in recs if (out / str(k)).is_dir()]
     models = [r for r in models if r.num_reg_images() >= 2]
     return sorted(models, key=lambda r: (r.num_reg_images(), r.num_points3D()), reverse=True)
 
@@ -208,9 +244,17 @@ def run_sfm(site_dir: str | os.PathLike[str], config: SfmConfig = SfmConfig()) -
     sfm_dir = site / "sfm"
     with _quiet_colmap(), atomic_dir(sfm_dir) as tmp:
         db = tmp / "database.db"
+        stage_s: dict[str, float] = {}
+        t = time.perf_counter()
         _extract(db, images, photos.good, config)
+        stage_s["extract"] = time.perf_counter() - t
+        t = time.perf_counter()
         _match(db, choose_matcher(len(photos.good), len(photos.gps_llh), config), config)
-        models = _map(db, images, tmp / "_mapper", config)
+        stage_s["match"] = time.perf_counter() - t
+        t = time.perf_counter()
+        refine = refine_intrinsics(images, config)
+        models = _map(db, images, tmp / "_mapper", config, refine)
+        stage_s["map"] = time.perf_counter() - t
         if not models:
             raise _no_model_error(len(photos.good), images)
         rec = models[0]
@@ -221,7 +265,9 @@ def run_sfm(site_dir: str | os.PathLike[str], config: SfmConfig = SfmConfig()) -
                 f"({', '.join(str(len(c)) for c in components)} images); kept the largest"
                 + (" and merged the others by GPS where possible" * config.merge_components_by_gps)
             )
+        t = time.perf_counter()
         align = _georegister(site, rec, photos, config, warnings, models[1:])
+        stage_s["georegister"] = time.perf_counter() - t
         rec.write(tmp)
         shutil.rmtree(tmp / "_mapper", ignore_errors=True)
         registered = _image_names(rec)
@@ -240,6 +286,9 @@ def run_sfm(site_dir: str | os.PathLike[str], config: SfmConfig = SfmConfig()) -
             num_points3D=int(rec.num_points3D()),
             elapsed_s=time.perf_counter() - t0,
             warnings=tuple(warnings),
+            mapper=config.mapper,
+            intrinsics_refined=refine,
+            stage_s=stage_s,
             **align,
         )
         write_json(tmp / "T_site_sfm.json", _transform_doc(result))
