@@ -107,6 +107,8 @@ def test_runs_stopped_before_any_marking_give_a_partial_report(
     )
     report = (tmp_path / "e" / "report.html").read_text()
     assert "NOT completed (lost)" in report and "reached 0 markings" in report
+    rows = json.loads((tmp_path / "e" / "table_ii.json").read_text())["rows"]
+    assert rows[0]["completed"] == "0/2"  # the row is marked: its repeats stopped early
 
 
 def test_cli_evaluate_labels(experiment: Path, capsys) -> None:

@@ -26,8 +26,13 @@ def tables(evaluations: Sequence[RouteEvaluation]) -> tuple[Any, Any]:
 
     rows_ii, rows_i = [], []
     for ev in evaluations:
+        done = sum(bool(h["completed"]) for h in ev.health.values())
         row = table_ii_row(
-            ev.modality, measured=list(ev.measured), estimated=list(ev.estimated), route=ev.label
+            ev.modality,
+            measured=list(ev.measured),
+            estimated=list(ev.estimated),
+            route=ev.label,
+            completed=f"{done}/{len(ev.health)}",
         )
         gap = ev.trust_gap_cm()
         row["est_minus_meas_rmse_cm"] = gap

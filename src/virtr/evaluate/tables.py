@@ -202,6 +202,7 @@ TABLE_II_COLUMNS = (
     Column("est_max_cm", "Est. max [cm]"),
     Column("meas_rmse_cm", "Meas. RMSE [cm]"),
     Column("meas_max_cm", "Meas. max [cm]"),
+    Column("completed", "Completed"),
 )
 
 TABLE_I_COLUMNS = (
@@ -217,6 +218,7 @@ def table_ii_row(
     measured: Sequence[Any] = (),
     estimated: Sequence[Any] = (),
     route: str | None = None,
+    completed: str | None = None,
 ) -> dict[str, Any]:
     """One Table II row: errors of all given results pooled, RMSE and max |e| in cm.
 
@@ -226,6 +228,8 @@ def table_ii_row(
             :class:`~virtr.evaluate.markers.MarkerErrorResult`), any number of repeats.
         estimated: results of the T&R-estimated error (lateral error of the estimated poses).
         route: the route, when the results do not name it.
+        completed: repeats that completed the route, e.g. ``"2/2"`` (None: not known). A row
+            whose repeats stopped early pools only what they drove: this column says so.
 
     Raises:
         InputError: results of different routes, no route name, or no result at all.
@@ -242,6 +246,7 @@ def table_ii_row(
         "est_max_cm": em,
         "meas_rmse_cm": mr,
         "meas_max_cm": mm,
+        "completed": completed,
     }
 
 
