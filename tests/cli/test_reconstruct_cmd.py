@@ -64,3 +64,22 @@ def test_model_backend_from_the_command_line(tmp_path):
     assert figures["accuracy"]["accuracy_median_m"] == pytest.approx(0.674 * 0.02, rel=0.2)
     assert (site / "truth" / "recon_mapping.json").is_file()
     assert load_recon(site).recon.backend == "model"
+
+
+def test_sfm_mapper_and_intrinsics_options_reach_the_config(tmp_path, monkeypatch):
+    import virtr.reconstruct as rec
+    from virtr.core.errors import DataError
+
+    seen = {}
+
+    def fake_run_sfm(site, cfg):
+        seen["cfg"] = cfg
+        raise DataError("stop here")
+
+    monkeypatch.setattr(rec, "run_sfm", fake_run_sfm)
+    site = _site(tmp_path)
+    argv = ["reconstruct", "--site", str(site), "--backend", "sfm", "--mapper", "global"]
+    assert main([*argv, "--refine-intrinsics", "no"]) == 2
+    assert seen["cfg"].mapper == "global" and seen["cfg"].refine_intrinsics is False
+    assert main(argv[:5]) == 2
+    assert seen["cfg"].mapper == "incremental" and seen["cfg"].refine_intrinsics is None

@@ -46,6 +46,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="auto: exhaustive up to 60 photos, then spatial from GPS",
     )
     s.add_argument(
+        "--mapper",
+        choices=["incremental", "global"],
+        default="incremental",
+        help="incremental (COLMAP) or global (GLOMAP: faster on large connected sets)",
+    )
+    s.add_argument(
+        "--refine-intrinsics",
+        choices=["auto", "yes", "no"],
+        default="auto",
+        help="refine focal length and distortion (auto: yes for real photos, no for the "
+        "twin's rendered ones, whose EXIF intrinsics are exact)",
+    )
+    s.add_argument(
         "--reuse-sfm",
         action="store_true",
         help="mvs/nerfstudio: use the existing SITE/sfm instead of running SfM again",
@@ -178,6 +191,8 @@ def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
         max_image_size_px=args.max_image_size,
         max_num_features=args.max_features,
         matcher=args.matcher,
+        mapper=args.mapper,
+        refine_intrinsics={"auto": None, "yes": True, "no": False}[args.refine_intrinsics],
         reference_cloud=str(args.reference_cloud) if args.reference_cloud else None,
     )
     result = run_sfm(args.site, cfg)
