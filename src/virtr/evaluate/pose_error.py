@@ -171,7 +171,7 @@ def align_trajectory(
         InputError: unknown alignment, fewer than 3 poses to align, or positions that are
             coincident or collinear (the rotation is then unobservable).
     """
-    from virtr.reconstruct.georegister import decompose_similarity, umeyama_sim3
+    from virtr.core.sim3 import decompose_similarity, umeyama_sim3
 
     mode = _enum(Alignment, alignment, "alignment")
     T_ref, T_est = _check_pair(T_ref, T_est)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from virtr.core.errors import DataError, InputError
-from virtr.reconstruct.georegister import similarity_matrix
+from virtr.core.sim3 import similarity_matrix
 
 
 @dataclass(frozen=True)
