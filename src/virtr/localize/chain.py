@@ -205,13 +205,13 @@ class LocalizationChain:
     def _target(self, submap_id: int) -> object:
         tgt = self._targets.get(submap_id)
         if tgt is None:
-            build = self._building
-            if build is None or build[0] != submap_id:
-                build = (submap_id, self._start_build(submap_id))
+            building = self._building
             self._building = None
-            while not build[1].step():
-                pass
-            tgt = self._keep(submap_id, build[1].result())
+            if building is not None and building[0] == submap_id:
+                build = building[1]  # a prefetch had begun it: finish it
+            else:
+                build = self._start_build(submap_id)
+            tgt = self._keep(submap_id, build.finish())
         else:
             self._targets.move_to_end(submap_id)
         return tgt

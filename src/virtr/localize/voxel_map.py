@@ -125,9 +125,7 @@ def make_target(
         max_radius_m=max_radius_m,
         num_threads=num_threads,
     )
-    while not build.step():
-        pass
-    return build.result()
+    return build.finish()
 
 
 class TargetBuild:
@@ -192,6 +190,12 @@ class TargetBuild:
             self._next = int(q[-1]) + 1
         self._done = self._tree is not None and (not self._need_pca or self._next >= len(self._p))
         return self._done
+
+    def finish(self) -> RegistrationTarget:
+        """Do all the work left and return the target."""
+        while not self.step():
+            pass
+        return self.result()
 
     def result(self) -> RegistrationTarget:
         """The finished target (call once :meth:`step` has returned True)."""

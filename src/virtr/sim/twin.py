@@ -87,6 +87,7 @@ class TwinRobot:
         self.world = world
         self.sim = WarthogSim(world.heightfield, seed=seed)
         self.T_base_lidar = self.sim.params.T_base_lidar
+        self._T_lidar_base = se3.inverse(self.T_base_lidar)
         self.lidar_config = preset(lidar_preset) if lidar_preset else None
         """The LiDAR's configuration (None: no LiDAR)."""
         self.lidar: LidarModel | None = None
@@ -193,7 +194,8 @@ class TwinRobot:
             else:
                 future = Future()
                 future.set_result(self.lidar.scan_columns(T_cols, t0, stamp, self._rng))
-            out.append(PendingScan(stamp, self.true_pose_at(stamp), future))
+            # the first column fires at the stamp: its pose is the truth at the stamp
+            out.append(PendingScan(stamp, T_cols[0] @ self._T_lidar_base, future))
             self._next_sweep += self.sweep_period_s
         # Keep only the history a future sweep can need.
         keep = int(np.searchsorted(self._t, self._next_sweep - 2 * period))
