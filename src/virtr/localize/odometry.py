@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -96,6 +97,26 @@ class OdometryConfig:
             raise ConfigError("max_rmse_ratio must be > 1 and rmse_history >= 1")
         if not 0.0 <= self.min_inlier_fraction_of_recent <= 1.0:
             raise ConfigError("min_inlier_fraction_of_recent must be in [0, 1]")
+
+    def with_period_of(
+        self, stamps_ns: Sequence[int] | np.ndarray, default_s: float | None = None
+    ) -> OdometryConfig:
+        """This config with ``scan_period_s`` the median period of a recording's stamps (ns).
+
+        Args:
+            default_s: the period when there are fewer than two stamps (None: an error).
+
+        Raises:
+            InputError: stamps that do not increase, or too few without a default.
+        """
+        dt = np.diff(np.asarray(stamps_ns, dtype=np.int64)) * 1e-9
+        if len(dt) == 0:
+            if default_s is None:
+                raise InputError("a scan period needs at least two scans")
+            return replace(self, scan_period_s=float(default_s))
+        if not np.all(dt > 0):
+            raise InputError("scan stamps must increase; sort the scans or give their stamps")
+        return replace(self, scan_period_s=float(np.median(dt)))
 
 
 @dataclass(frozen=True)

@@ -101,14 +101,6 @@ def _stats(name: str, e: np.ndarray) -> dict[str, float]:
     }
 
 
-def _with_period(odo: OdometryConfig, scans: list[Scan], idx: np.ndarray) -> OdometryConfig:
-    """The odometry config with the median period of the scans ``idx`` (s)."""
-    dt = np.diff([scans[i].stamp_ns for i in idx]) * 1e-9
-    if len(dt) == 0 or not np.all(dt > 0):
-        raise InputError("scan stamps must increase; sort the scans or give their stamps")
-    return replace(odo, scan_period_s=float(np.median(dt)))
-
-
 def replay_scans(
     scans: list[Scan],
     out_dir: str | os.PathLike[str],
@@ -146,7 +138,8 @@ def replay_scans(
 
     # 2. teach: odometry, map, teach map (the odometry told the subsequence's scan period)
     T_world_map = np.eye(4) if ref is None else ref[teach_idx[0]]
-    odo = LidarOdometry(_with_period(cfg.estimator.odometry, scans, teach_idx), T_bl)
+    odo_cfg = cfg.estimator.odometry.with_period_of([scans[i].stamp_ns for i in teach_idx])
+    odo = LidarOdometry(odo_cfg, T_bl)
     stamps_t, T_teach, cloud = map_from_scans([scans[i] for i in teach_idx], odo, cfg.map_voxel_m)
     teach = TeachPath(stamps_t, T_teach)
     write_cloud_ply(out / "teach_map.ply", cloud.astype(np.float32))
@@ -160,7 +153,8 @@ def replay_scans(
     with GraphStore.open(db) as g:
         V = TeachVertices.from_vertices(g.vertices("teach"))
         every = np.arange(n)
-        ecfg = replace(cfg.estimator, odometry=_with_period(cfg.estimator.odometry, scans, every))
+        period = cfg.estimator.odometry.with_period_of([s.stamp_ns for s in scans])
+        ecfg = replace(cfg.estimator, odometry=period)
         est = RepeatEstimator(V, g.submap, T_bl, ecfg)
         est.start(0)
         held_out = set(rep_idx.tolist())

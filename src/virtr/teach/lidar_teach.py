@@ -17,7 +17,6 @@ map lives in the site's frame like a virtual teach map. Recipe of :func:`teach_r
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import time
 from dataclasses import dataclass, field
@@ -227,9 +226,8 @@ def teach_route_from_scans(
     out = route_dir(site, route_name)
     T0 = np.eye(4) if T_map_start is None else se3.validate_pose(T_map_start, "T_map_start")
     T_bl = np.eye(4) if T_base_lidar is None else T_base_lidar
-    dt = np.diff([s.stamp_ns for s in scans]) * 1e-9
-    period = float(np.median(dt)) if len(dt) else 0.1
-    odo = LidarOdometry(dataclasses.replace(cfg.odometry, scan_period_s=period), T_bl)
+    odo_cfg = cfg.odometry.with_period_of([s.stamp_ns for s in scans], default_s=0.1)
+    odo = LidarOdometry(odo_cfg, T_bl)
     stamps, T_odom, cloud_odom = map_from_scans(scans, odo, cfg.map_voxel_m)
     teach = TeachPath(stamps, T0 @ T_odom)
     cloud = cloud_odom @ T0[:3, :3].T + T0[:3, 3]
