@@ -196,6 +196,7 @@ def write_jpeg(
     model: str = "virtr twin",
     quality: int = 90,
     sensor_width_mm: float = NOTIONAL_SENSOR_WIDTH_MM,
+    xmp: bytes | None = None,
 ) -> Path:
     """Write an RGB image as a JPEG with EXIF, atomically.
 
@@ -211,6 +212,8 @@ def write_jpeg(
         make: EXIF Make.
         model: EXIF Model.
         quality: JPEG quality (1..95).
+        xmp: an XMP packet (UTF-8 bytes, e.g. DJI ``drone-dji`` tags) for the APP1 XMP
+            segment, or None for none.
 
     Raises:
         InputError: not an (H, W, 3) uint8 image or non-finite GPS / focal values.
@@ -249,5 +252,6 @@ def write_jpeg(
         g[5], g[6] = (b"\x00" if alt >= 0 else b"\x01"), _rational(alt, 1000)
         g[18] = "WGS-84"  # GPSMapDatum
     with atomic_path(path) as tmp:
-        Image.fromarray(img, "RGB").save(tmp, "JPEG", quality=int(quality), exif=exif)
+        extra = {"xmp": bytes(xmp)} if xmp else {}
+        Image.fromarray(img, "RGB").save(tmp, "JPEG", quality=int(quality), exif=exif, **extra)
     return Path(path)
