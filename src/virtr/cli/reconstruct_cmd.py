@@ -61,7 +61,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument(
         "--reuse-sfm",
         action="store_true",
-        help="mvs/nerfstudio: use the existing SITE/sfm instead of running SfM again",
+        help="mvs/nerfstudio: use the existing SITE/sfm instead of running SfM again; sfm "
+        "with --gcp: georegister the existing SITE/sfm by the GCPs without re-running SfM",
+    )
+    s.add_argument(
+        "--gcp",
+        type=Path,
+        default=None,
+        help="ground control points (OpenDroneMap gcp_list.txt): georegister by them "
+        "instead of EXIF GPS, with leave-one-out checkpoint residuals",
+    )
+    s.add_argument(
+        "--gcp-checkpoints",
+        default="",
+        metavar="NAMES",
+        help="comma-separated GCP names held out of the fit as checkpoints",
+    )
+    s.add_argument(
+        "--gcp-heights",
+        choices=["auto", "known", "unknown"],
+        default="auto",
+        help="unknown: level by the ground and fit east/north only (auto: unknown when all "
+        "heights in the file are 0)",
     )
     s.add_argument(
         "--mvs-scale",
@@ -194,8 +215,16 @@ def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
         mapper=args.mapper,
         refine_intrinsics={"auto": None, "yes": True, "no": False}[args.refine_intrinsics],
         reference_cloud=str(args.reference_cloud) if args.reference_cloud else None,
+        gcp_file=str(args.gcp) if args.gcp else None,
+        gcp_checkpoints=tuple(n.strip() for n in args.gcp_checkpoints.split(",") if n.strip()),
+        gcp_heights=args.gcp_heights,
     )
-    result = run_sfm(args.site, cfg)
+    if args.reuse_sfm and args.backend == "sfm" and args.gcp is not None:
+        from virtr.reconstruct.gcp_site import regeoregister_sfm
+
+        result = regeoregister_sfm(args.site, cfg)
+    else:
+        result = run_sfm(args.site, cfg)
     print(result.summary())
     return Path(result.sfm_dir), result.to_dict(), cfg
 

@@ -64,8 +64,9 @@ class SfmConfig:
 
     refine_intrinsics: bool | None = None
     """Refine focal length and distortion in bundle adjustment. None (auto): refine, unless
-    the photos were rendered by ``virtr survey`` (SITE/images/survey_summary.json exists: an
-    exact pinhole whose EXIF focal length is exact). Refining them on nadir photos of a
+    the photos were rendered by ``virtr survey --realism ideal`` (its survey_summary.json says
+    ``exact_intrinsics``: an exact pinhole whose EXIF focal length is exact; the default
+    ``drone`` realism's photos are refined like real ones). Refining them on nadir photos of a
     nearly flat scene is ill-posed (focal length trades against flying height) and made the
     incremental mapper's bundle adjustment collapse on the twin's parking survey."""
 
@@ -108,6 +109,24 @@ class SfmConfig:
     """Optional PLY of the site in map-frame metres; when the photos lack GPS the model is
     aligned to it by Sim(3) (FPFH + RANSAC, then ICP with scale). None: no fallback."""
 
+    gcp_file: str | None = None
+    """Optional OpenDroneMap ``gcp_list.txt`` of ground control points marked in the photos.
+    When given, the model is georegistered by them (instead of by EXIF GPS): each point is
+    triangulated from its marks, the model fitted onto them, and leave-one-out checkpoint
+    residuals are reported (see :mod:`virtr.reconstruct.gcp`). The site's geo origin, when
+    it has none yet, becomes the points' centroid."""
+
+    gcp_checkpoints: tuple[str, ...] = ()
+    """Names of control points held out of the fit (checkpoints, residuals reported)."""
+
+    gcp_heights: str = "auto"
+    """"known": fit a 3D similarity to the points; "unknown": level the model by its ground
+    plane and fit east / north only; "auto": unknown when every height in the file is 0."""
+
+    gcp_inlier_threshold_m: float = 1.0
+    """Largest horizontal (3D with known heights) residual, metres, of a control point the
+    robust fit keeps; points above it are reported as outliers."""
+
     on_corrupt: str = "skip"
     """What to do with unreadable or truncated photos: "skip" (listed in the result) or
     "error" (raise DataError naming them)."""
@@ -139,5 +158,18 @@ class SfmConfig:
             raise ConfigError("max_num_features must be >= 64")
         if self.min_model_images < 2 or self.min_gps_images < 3:
             raise ConfigError("min_model_images must be >= 2 and min_gps_images >= 3")
+        if self.gcp_file is not None or self.gcp_checkpoints:
+            self.gcp_options()  # validates the gcp_* fields
         if not self.gps_inlier_threshold_m > 0 or self.num_threads < 1:
             raise ConfigError("gps_inlier_threshold_m must be > 0 m and num_threads >= 1")
+
+    def gcp_options(self):
+        """The :class:`virtr.reconstruct.gcp.GcpOptions` of the ``gcp_*`` fields."""
+        from virtr.reconstruct.gcp import GcpOptions
+
+        return GcpOptions(
+            checkpoints=tuple(self.gcp_checkpoints),
+            heights=self.gcp_heights,
+            inlier_threshold_m=self.gcp_inlier_threshold_m,
+            seed=self.seed,
+        )

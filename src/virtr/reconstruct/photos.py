@@ -97,14 +97,19 @@ class GeoOrigin:
 
 
 def load_or_create_geo_origin(
-    site_dir: str | os.PathLike[str], gps_llh: np.ndarray, write: bool = True
+    site_dir: str | os.PathLike[str],
+    gps_llh: np.ndarray,
+    write: bool = True,
+    source: str = "centroid of the photos' EXIF GPS (virtr.reconstruct)",
 ) -> tuple[GeoOrigin, bool]:
     """The site's geo origin from SITE/site.json, or the GPS centroid written there.
 
     Args:
         site_dir: the site folder.
-        gps_llh: (N, 3) WGS84 (lat_deg, lon_deg, alt_m) of the photos, N >= 1, finite.
+        gps_llh: (N, 3) WGS84 (lat_deg, lon_deg, alt_m) of the photos (or of ground control
+            points), N >= 1, finite.
         write: write the new origin into site.json (False: only compute it).
+        source: the provenance recorded with a new origin.
 
     Returns:
         (origin, created): created is True when site.json gained a ``geo_origin`` now (its
@@ -136,7 +141,7 @@ def load_or_create_geo_origin(
         "lat_deg": origin.lat_deg,
         "lon_deg": origin.lon_deg,
         "alt_m": origin.alt_m,
-        "source": "centroid of the photos' EXIF GPS (virtr.reconstruct)",
+        "source": source,
     }
     doc.setdefault("map_frame", "local ENU at geo_origin, metres (x east, y north, z up)")
     if write:

@@ -28,7 +28,7 @@ class SfmResult:
         georegistered: True when the model was aligned to the site frame (GPS or reference
             cloud) and so is metric and z-up.
         scale_known: True when lengths in the model are metres.
-        alignment: "gps", "reference_cloud" or "none".
+        alignment: "gcp", "gps", "reference_cloud" or "none".
         T_site_sfm: (4, 4) similarity applied to the COLMAP model, ``p_site = s R p_sfm + t``
             (identity when alignment is "none").
         scale: the similarity's scale, metres per COLMAP unit (NaN when unknown).
@@ -41,6 +41,8 @@ class SfmResult:
         mapper: the pose solver used, "incremental" or "global".
         intrinsics_refined: whether bundle adjustment refined focal length and distortion.
         stage_s: wall time, seconds, of the stages "extract", "match", "map", "georegister".
+        gcp: with ``alignment == "gcp"``, the ground-control report (fit, leave-one-out and
+            checkpoint residuals per point, see :class:`virtr.reconstruct.gcp.GcpReport`).
     """
 
     sfm_dir: Path
@@ -66,6 +68,7 @@ class SfmResult:
     mapper: str = "incremental"
     intrinsics_refined: bool = True
     stage_s: dict[str, float] = dataclasses.field(default_factory=dict)
+    gcp: dict | None = None
 
     def to_dict(self) -> dict:
         """A JSON-ready dict (NaN becomes None)."""
@@ -85,6 +88,22 @@ class SfmResult:
 
         return {f.name: conv(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> SfmResult:
+        """Inverse of :meth:`to_dict` (unknown keys ignored; None floats become NaN)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        v = {k: x for k, x in d.items() if k in names}
+        for k in ("scale", "gps_rms_m", "gps_median_m", "gps_max_m", "mean_reprojection_error_px"):
+            if k in v:
+                v[k] = float("nan") if v[k] is None else float(v[k])
+        for k in ("unregistered_images", "corrupt_images", "gps_outliers", "warnings"):
+            v[k] = tuple(v.get(k, ()))
+        v["components"] = tuple(tuple(c) for c in v.get("components", ()))
+        v["T_site_sfm"] = np.asarray(v.get("T_site_sfm", np.eye(4)), dtype=np.float64)
+        v["sfm_dir"] = Path(v["sfm_dir"])
+        v["gps_residuals_m"] = {k: float(x) for k, x in v.get("gps_residuals_m", {}).items()}
+        return cls(**v)
+
     def summary(self) -> str:
         """A few human-readable lines of the main figures."""
         lines = [
@@ -103,6 +122,10 @@ class SfmResult:
                 f"GPS residual RMS {self.gps_rms_m:.2f} m, median {self.gps_median_m:.2f} m, "
                 f"max {self.gps_max_m:.2f} m; scale {self.scale:.4g} m/unit"
             )
+        if self.gcp is not None:
+            from virtr.reconstruct.gcp import gcp_summary
+
+            lines.append(f"scale {self.scale:.4g} m/unit; " + gcp_summary(self.gcp))
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 

@@ -9,9 +9,11 @@ The recipe of :func:`run_sfm`:
    ``mapper="global"``); intrinsics are refined for real photos and held at their exact
    EXIF values for the twin's rendered ones; every connected component is reported, the
    largest is kept;
-5. georegister: EXIF GPS -> site ENU (origin from SITE/site.json, or the GPS centroid written
-   there), robust Sim(3) of the camera centres -> the model is metric and z-up in the map
-   frame. Without GPS: align to ``reference_cloud`` if given, else scale stays unknown;
+5. georegister: by ground control points when ``gcp_file`` is given (:mod:`.gcp`: triangulated
+   marks, robust fit, leave-one-out checkpoints); else EXIF GPS -> site ENU (origin from
+   SITE/site.json, or the GPS centroid written there), robust Sim(3) of the camera centres ->
+   the model is metric and z-up in the map frame. Without either: align to
+   ``reference_cloud`` if given, else scale stays unknown;
 6. write SITE/sfm atomically: COLMAP .bin model, ``T_site_sfm.json``, ``config.json`` and,
    last, ``report.json`` (built in a temporary sibling and swapped in whole).
 
@@ -134,7 +136,9 @@ def refine_intrinsics(images: Path, config: SfmConfig) -> bool:
     """Whether bundle adjustment refines focal length and distortion (see the config field)."""
     if config.refine_intrinsics is not None:
         return config.refine_intrinsics
-    return not (images / "survey_summary.json").is_file()
+    from virtr.survey.run import exact_intrinsics
+
+    return not exact_intrinsics(images)  # held only for an ideal twin survey's exact pinhole
 
 
 def _map(db: Path, images: Path, out: Path, config: SfmConfig, refine: bool) -> list:
@@ -353,7 +357,12 @@ def _georegister(
     """Align ``rec`` in place to the site frame; the alignment fields of :class:`SfmResult`.
 
     With GPS and ``config.merge_components_by_gps``, the ``others`` components are aligned by
-    their own GPS and merged into ``rec``."""
+    their own GPS and merged into ``rec``. With ``config.gcp_file`` the ground control points
+    georegister it instead (:func:`virtr.reconstruct.gcp_site.georegister_site_model`)."""
+    if config.gcp_file is not None:
+        from virtr.reconstruct.gcp_site import georegister_site_model
+
+        return georegister_site_model(site, rec, config, warnings)
     none = dict(
         georegistered=False,
         scale_known=False,

@@ -1,0 +1,132 @@
+"""Ground control points on a site: georegister the SfM model of SITE/sfm by a gcp_list.txt,
+during :func:`virtr.reconstruct.run_sfm` or afterwards on the model already there.
+
+Example:
+    >>> from virtr.reconstruct import SfmConfig
+    >>> cfg = SfmConfig(gcp_file="gcp_list.txt", gcp_checkpoints=("gcp03",))
+    >>> result = regeoregister_sfm("my_site", cfg)  # doctest: +SKIP
+    >>> result.gcp["loo_rms_m"]  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from virtr.core.config import config_to_dict
+from virtr.core.errors import DataError
+from virtr.io.atomic import atomic_dir, write_json
+from virtr.reconstruct.gcp import georegister_by_gcps
+from virtr.reconstruct.report import SfmResult
+
+MODEL_FILES = ("cameras.bin", "images.bin", "points3D.bin", "rigs.bin", "frames.bin")
+
+
+def georegister_site_model(site: Path, rec, config, warnings: list[str]) -> dict:
+    """Georegister ``rec`` in place by ``config.gcp_file``; the alignment fields of SfmResult.
+
+    The site's geo origin is read from SITE/site.json, or set to the points' centroid (height
+    0 when their heights are unknown) and written there.
+
+    Raises:
+        DataError / InputError: see :func:`read_gcp_list` and :func:`georegister_by_gcps`.
+    """
+    import pycolmap
+
+    from virtr.core.sim3 import decompose_similarity
+    from virtr.io.gcp import read_gcp_list
+    from virtr.reconstruct.photos import load_or_create_geo_origin
+
+    gcps = read_gcp_list(config.gcp_file)
+    llh = gcps.wgs84_llh()
+    src = f"centroid of the ground control points in {gcps.path.name} (virtr.reconstruct)"
+    origin, _ = load_or_create_geo_origin(site, llh, write=False, source=src)
+    S, report = georegister_by_gcps(rec, gcps, origin, config.gcp_options())
+    load_or_create_geo_origin(site, llh, source=src)
+    scale, R, t = decompose_similarity(S)
+    rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(R), t))
+    for p in report.points:
+        if p.role in ("skipped", "outlier"):
+            warnings.append(f"GCP {p.name} {p.role}: {p.reason or 'residual above threshold'}")
+    if not report.heights_known:
+        warnings.append(
+            "GCP heights unknown: the model was levelled by its ground plane; site heights are "
+            "relative to the control points' median ground (z = 0), not ellipsoidal"
+        )
+    return dict(
+        georegistered=True,
+        scale_known=True,
+        alignment="gcp",
+        T_site_sfm=S,
+        scale=report.scale,
+        gps_residuals_m={},
+        gps_outliers=(),
+        gps_rms_m=float("nan"),
+        gps_median_m=float("nan"),
+        gps_max_m=float("nan"),
+        gcp=report.to_dict(),
+    )
+
+
+def regeoregister_sfm(site_dir: str | os.PathLike[str], config) -> SfmResult:
+    """Georegister the existing SITE/sfm model by ``config.gcp_file`` (no SfM re-run).
+
+    The model is transformed from its current frame; ``T_site_sfm`` stays relative to the
+    mapper's original frame (the new fit composed with the old one). SITE/sfm is replaced
+    atomically, its report.json updated (registration figures kept).
+
+    Raises:
+        DataError: no SfM model in SITE/sfm (run ``virtr reconstruct --backend sfm`` first),
+            or the GCP georegistration failed.
+    """
+    import pycolmap
+
+    from virtr.core.sim3 import decompose_similarity
+
+    site = Path(site_dir)
+    sfm = site / "sfm"
+    if not (sfm / "report.json").is_file() or not (sfm / "images.bin").is_file():
+        raise DataError(
+            f"no SfM model in {sfm}; run `virtr reconstruct --backend sfm --gcp FILE` first "
+            "(without --reuse-sfm)"
+        )
+    old = json.loads((sfm / "report.json").read_text())
+    rec = pycolmap.Reconstruction(str(sfm))
+    keep = ("SCALE UNKNOWN", "GCP", "GPS", "aligned to the reference")
+    warnings = [w for w in old.get("warnings", []) if not w.startswith(keep)]
+    align = georegister_site_model(site, rec, config, warnings)
+    T = align["T_site_sfm"] @ np.asarray(old.get("T_site_sfm", np.eye(4)), dtype=np.float64)
+    align["T_site_sfm"] = T
+    align["scale"] = decompose_similarity(T)[0]
+    result = SfmResult.from_dict({**old, **align, "warnings": warnings})
+    with atomic_dir(sfm) as tmp:
+        for p in sfm.iterdir():
+            if p.name not in MODEL_FILES and p.is_file():
+                shutil.copy2(p, tmp / p.name)
+        rec.write(tmp)
+        write_json(tmp / "T_site_sfm.json", _transform_doc(result))
+        write_json(tmp / "config.json", {**old_config(sfm), "gcp": config_to_dict(config)})
+        write_json(tmp / "report.json", result.to_dict())
+    return result
+
+
+def old_config(sfm: Path) -> dict:
+    """SITE/sfm/config.json as a dict ({} when missing or unreadable)."""
+    try:
+        return json.loads((sfm / "config.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _transform_doc(r: SfmResult) -> dict:
+    return {
+        "T_site_sfm": r.T_site_sfm,
+        "scale": r.scale,
+        "alignment": r.alignment,
+        "convention": "p_site = T_site_sfm[:3, :3] @ p_sfm + T_site_sfm[:3, 3]; the COLMAP "
+        "model in this folder is already transformed (p_sfm is the mapper's original frame)",
+    }
