@@ -13,6 +13,7 @@ from virtr.core.geo import geodetic_to_enu
 from virtr.io.exif import read_focal, read_gps
 from virtr.survey import SurveyConfig, read_cameras, run_survey
 from virtr.survey.plan import plan_survey
+from virtr.survey.realism import IDEAL, CameraRealism
 from virtr.world.model import World, WorldMesh
 
 SMALL = dict(width_px=96, height_px=54)
@@ -27,7 +28,7 @@ def test_survey_writes_photos_with_gps_matching_the_true_cameras(tmp_path, world
     from PIL import Image
 
     site = tmp_path / "site"
-    cfg = SurveyConfig(density=0.05, **SMALL)
+    cfg = SurveyConfig(density=0.05, realism=IDEAL, **SMALL)  # exact GPS
     res = run_survey(site, cfg, world=world)
     names, T, cam = read_cameras(site / "truth" / "survey_cameras.json")
     files = sorted(p.name for p in (site / "images").glob("*.jpg"))
@@ -108,8 +109,9 @@ def test_empty_mesh_and_bad_config_raise(tmp_path, world):
         run_survey(tmp_path / "s", {"density": 0.1}, world=world)
 
 
-def test_plan_matches_written_cameras(tmp_path, world):
-    cfg = SurveyConfig(density=0.03, **SMALL)
+@pytest.mark.parametrize("realism", ["ideal", "drone"])
+def test_plan_matches_written_cameras(tmp_path, world, realism):
+    cfg = SurveyConfig(density=0.03, realism=CameraRealism.preset(realism), **SMALL)
     run_survey(tmp_path / "site", cfg, world=world)
     _, T, _ = read_cameras(tmp_path / "site" / "truth" / "survey_cameras.json")
     hf = world.heightfield
@@ -120,7 +122,14 @@ def test_plan_matches_written_cameras(tmp_path, world):
         hf.sample,
         lambda xy: hf.sample(xy, "surface"),
     )
-    assert np.allclose(T, plan.T_map_cam, atol=1e-12)
+    assert np.allclose(T[:, :3, 3], plan.T_map_cam[:, :3, 3], atol=1e-12)
+    # the drone's true attitude departs from the plan by its jitter (0.3-0.5 deg sigma)
+    cos = (np.einsum("nij,nij->n", T[:, :3, :3], plan.T_map_cam[:, :3, :3]) - 1) / 2
+    ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    if realism == "ideal":
+        assert np.allclose(T, plan.T_map_cam, atol=1e-12)
+    else:
+        assert 0.1 < np.median(ang) < 1.5 and ang.max() < 4.0
 
 
 def test_survey_loads_the_site_world_from_the_store(tmp_path, world):

@@ -212,3 +212,167 @@ class PinholeCamera:
             raise InputError(
                 f"camera intrinsics need width_px, height_px, fx, fy, cx, cy; got {d!r}"
             ) from e
+
+
+@dataclass(frozen=True)
+class OpenCVCamera:
+    """A pinhole camera with OpenCV's radial-tangential lens distortion (COLMAP ``OPENCV``).
+
+    A point ``(X, Y, Z)`` in the camera frame has normalized coordinates ``x = X / Z``,
+    ``y = Y / Z``; with ``r2 = x^2 + y^2`` the lens moves it to
+
+        x_d = x (1 + k1 r2 + k2 r2^2) + 2 p1 x y + p2 (r2 + 2 x^2)
+        y_d = y (1 + k1 r2 + k2 r2^2) + p1 (r2 + 2 y^2) + 2 p2 x y
+
+    and the pixel is ``(fx x_d + cx, fy y_d + cy)`` (pixel-centre convention of
+    :class:`PinholeCamera`). Negative ``k1`` is barrel distortion: straight lines away from the
+    centre bow outwards. The inverse (pixel -> ray) is solved per pixel by Newton's method,
+    valid while the radial factor's derivative stays positive over the image (checked).
+
+    Attributes:
+        pinhole: image size, focal lengths and principal point, pixels.
+        k1: first radial coefficient (per unit normalized radius squared).
+        k2: second radial coefficient.
+        p1: first tangential (decentering) coefficient.
+        p2: second tangential coefficient.
+
+    Example:
+        >>> cam = OpenCVCamera(PinholeCamera.from_fov(84.0, 960, 540), k1=-0.1, k2=0.02)
+        >>> uv = cam.project(np.array([[0.5, 0.3, 1.0]]))
+        >>> bool(np.allclose(cam.ray_directions(uv)[0] * np.sqrt(1.34), [0.5, 0.3, 1.0]))
+        True
+    """
+
+    pinhole: PinholeCamera
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+
+    def __post_init__(self) -> None:
+        vals = (self.k1, self.k2, self.p1, self.p2)
+        if not all(math.isfinite(v) for v in vals):
+            raise InputError(f"distortion coefficients must be finite, got {vals}")
+
+    @property
+    def width_px(self) -> int:
+        """Image width, pixels."""
+        return self.pinhole.width_px
+
+    @property
+    def height_px(self) -> int:
+        """Image height, pixels."""
+        return self.pinhole.height_px
+
+    @property
+    def fx(self) -> float:
+        """Focal length along x, pixels."""
+        return self.pinhole.fx
+
+    @property
+    def fy(self) -> float:
+        """Focal length along y, pixels."""
+        return self.pinhole.fy
+
+    @property
+    def cx(self) -> float:
+        """Principal point x, pixels."""
+        return self.pinhole.cx
+
+    @property
+    def cy(self) -> float:
+        """Principal point y, pixels."""
+        return self.pinhole.cy
+
+    def distort(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) distorted normalized coordinates of (N, 2) undistorted ones (see class)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        x, y = xy[:, 0], xy[:, 1]
+        r2 = x * x + y * y
+        radial = 1.0 + self.k1 * r2 + self.k2 * r2 * r2
+        xd = x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x)
+        yd = y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y
+        return np.column_stack([xd, yd])
+
+    def undistort(self, xy_d: np.ndarray, iterations: int = 20) -> np.ndarray:
+        """(N, 2) undistorted normalized coordinates of (N, 2) distorted ones (Newton).
+
+        Raises:
+            InputError: the model folds over (no unique inverse) at some of the points.
+        """
+        xd = np.atleast_2d(np.asarray(xy_d, dtype=np.float64))
+        xy = xd.copy()
+        k1, k2, p1, p2 = self.k1, self.k2, self.p1, self.p2
+        for _ in range(iterations):
+            x, y = xy[:, 0], xy[:, 1]
+            r2 = x * x + y * y
+            rad = 1.0 + k1 * r2 + k2 * r2 * r2
+            drad = 2.0 * k1 + 4.0 * k2 * r2  # d radial / d (x or y), divided by the coordinate
+            # Jacobian [[a, b], [b, d]] of distort() at (x, y) (symmetric for this model)
+            a = rad + x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x
+            b = x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
+            d = rad + y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x
+            det = a * d - b * b
+            res = self.distort(xy) - xd
+            if np.max(np.abs(res)) < 1e-13:
+                break
+            ok = det > 1e-12
+            step = np.column_stack([d * res[:, 0] - b * res[:, 1], a * res[:, 1] - b * res[:, 0]])
+            xy = xy - np.where(ok[:, None], step / np.where(ok, det, 1.0)[:, None], 0.5 * res)
+        # a fold (non-positive Jacobian) or no convergence: no unique inverse there
+        x, y = xy[:, 0], xy[:, 1]
+        r2 = x * x + y * y
+        rad, drad = 1.0 + k1 * r2 + k2 * r2 * r2, 2.0 * k1 + 4.0 * k2 * r2
+        jac_det = (rad + x * x * drad) * (rad + y * y * drad) - (x * y * drad) ** 2
+        if np.any(jac_det <= 0) or np.max(np.abs(self.distort(xy) - xd)) > 1e-9:
+            raise InputError(
+                "lens distortion folds over inside the image (k1, k2 too strong for this "
+                f"field of view: k1={k1}, k2={k2}); use smaller coefficients"
+            )
+        return xy
+
+    def project(self, points_cam_m: np.ndarray) -> np.ndarray:
+        """(N, 2) distorted pixel coordinates of (N, 3) camera-frame points (NaN behind)."""
+        p = np.atleast_2d(np.asarray(points_cam_m, dtype=np.float64))
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise InputError(f"points must be (N, 3) in the camera frame, got {p.shape}")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zi = np.where(p[:, 2] > 0, 1.0 / p[:, 2], np.nan)
+        xd = self.distort(p[:, :2] * zi[:, None])
+        return np.column_stack([self.fx * xd[:, 0] + self.cx, self.fy * xd[:, 1] + self.cy])
+
+    def ray_directions(self, uv_px: np.ndarray | None = None) -> np.ndarray:
+        """Unit camera-frame rays through distorted pixels: (N, 3) for (N, 2) ``uv_px``, or
+        (H, W, 3) for every pixel centre when ``uv_px`` is None (as :class:`PinholeCamera`)."""
+        if uv_px is None:
+            uv = self.pinhole.pixel_centers().reshape(-1, 2)
+            shape: tuple[int, ...] = (self.height_px, self.width_px, 3)
+        else:
+            uv = np.atleast_2d(np.asarray(uv_px, dtype=np.float64))
+            shape = (len(uv), 3)
+        xd = np.column_stack([(uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy])
+        xy = self.undistort(xd)
+        d = np.column_stack([xy, np.ones(len(xy))])
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return d.reshape(shape)
+
+    def in_image(self, uv_px: np.ndarray) -> np.ndarray:
+        """(N,) bool: pixel coordinates fall inside the image (see :class:`PinholeCamera`)."""
+        return self.pinhole.in_image(uv_px)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready intrinsics, ``model: OPENCV`` (COLMAP's fx, fy, cx, cy, k1, k2, p1, p2);
+        :meth:`PinholeCamera.from_dict` reads its pinhole part."""
+        d = self.pinhole.to_dict()
+        d["model"] = "OPENCV"
+        d.update(k1=float(self.k1), k2=float(self.k2), p1=float(self.p1), p2=float(self.p2))
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> OpenCVCamera:
+        """Inverse of :meth:`to_dict`; a ``PINHOLE`` dict gives zero distortion."""
+        try:
+            coeffs = [float(d.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2")]
+        except (TypeError, ValueError, AttributeError) as e:
+            raise InputError(f"camera distortion k1, k2, p1, p2 must be numbers, got {d!r}") from e
+        return cls(PinholeCamera.from_dict(d), *coeffs)

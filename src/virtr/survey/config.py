@@ -3,7 +3,8 @@
 The defaults fly the survey of the paper: a nadir lawnmower grid at 20 m above ground, two
 forward-looking passes along the default route at 5 and 10 m with the camera pitched 25 deg
 down, and a 45 deg oblique orbit at 15 m around the scene centre; one photo every 0.5 m
-(2.5 Hz at 1.25 m/s) with an 84 deg horizontal-FOV pinhole camera at 960 x 540 px.
+(2.5 Hz at 1.25 m/s) with an 84 deg horizontal-FOV camera at 960 x 540 px (nominal: the
+true camera departs from it as ``realism`` says, see :mod:`virtr.survey.realism`).
 ``density`` thins every pass along track for CPU budgets.
 
 Example:
@@ -18,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 from virtr.core.errors import ConfigError
+from virtr.survey.realism import CameraRealism
 
 
 @dataclass(frozen=True)
@@ -142,6 +144,12 @@ class SurveyConfig:
 
     render: RenderConfig = RenderConfig()
     """Shading and JPEG encoding of the photos."""
+
+    realism: CameraRealism = CameraRealism()
+    """How far the drone camera and GNSS depart from an exact pinhole with exact GPS: the
+    ``drone`` preset by default (true intrinsics differ from the EXIF, lens distortion,
+    vignetting, noise, motion blur, auto-exposure, 1-3 m GPS error, barometric altitude);
+    ``CameraRealism.preset("ideal")`` for the exact photos of earlier versions."""
 
     def __post_init__(self) -> None:
         problems = []

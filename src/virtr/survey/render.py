@@ -34,10 +34,15 @@ import numpy as np
 
 from virtr.core.errors import InputError
 from virtr.core.se3 import validate_pose
-from virtr.sensors.camera import PinholeCamera
+from virtr.sensors.camera import OpenCVCamera, PinholeCamera
 from virtr.sensors.raycast import validate_mesh
 from virtr.survey.config import RenderConfig
 from virtr.world.model import WorldMesh
+
+Camera = PinholeCamera | OpenCVCamera
+"""Cameras the renderer takes: one ray per pixel centre from ``camera.ray_directions()``, so
+an :class:`OpenCVCamera` renders its lens distortion exactly (each distorted pixel's own ray,
+the explicit inverse map; no resampling of a pinhole image)."""
 
 INVALID_PRIMITIVE = 0xFFFFFFFF
 """Open3D's primitive id of a ray that hits nothing."""
@@ -81,9 +86,9 @@ class SurveyRenderer:
             [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)], np.float32
         )
         """(3,) unit vector towards the sun in the map frame."""
-        self._dirs_cache: tuple[PinholeCamera, np.ndarray] | None = None
+        self._dirs_cache: tuple[Camera, np.ndarray] | None = None
 
-    def _camera_dirs(self, camera: PinholeCamera) -> np.ndarray:
+    def _camera_dirs(self, camera: Camera) -> np.ndarray:
         if self._dirs_cache is None or self._dirs_cache[0] != camera:
             d = camera.ray_directions().reshape(-1, 3).astype(np.float32)
             self._dirs_cache = (camera, d)
@@ -97,12 +102,12 @@ class SurveyRenderer:
         return hz + t * (np.asarray(c.sky_zenith_rgb, np.float32) - hz)
 
     def render(
-        self, camera: PinholeCamera, T_map_cam: np.ndarray, return_depth: bool = False
+        self, camera: Camera, T_map_cam: np.ndarray, return_depth: bool = False
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Render one photograph.
 
         Args:
-            camera: pinhole intrinsics (image size W x H).
+            camera: intrinsics (image size W x H), pinhole or with lens distortion.
             T_map_cam: (4, 4) camera pose, OpenCV/COLMAP camera frame (x right, y down,
                 z forward) to the map frame.
             return_depth: also return the distance along each pixel's ray.
@@ -111,6 +116,14 @@ class SurveyRenderer:
             (H, W, 3) uint8 RGB image; with ``return_depth`` also (H, W) float32 ray length
             to the hit in metres (inf where the ray sees sky).
         """
+        out, depth = self.render_float(camera, T_map_cam)
+        out += np.float32(0.5)  # rounds in the uint8 cast below
+        img = np.clip(out, 0, 255).astype(np.uint8)
+        return (img, depth) if return_depth else img
+
+    def render_float(self, camera: Camera, T_map_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W, 3) float32 radiance on the 8-bit display scale (unrounded, unclipped) and
+        (H, W) float32 ray length to the hit, metres (inf for sky); see :meth:`render`."""
         T = validate_pose(T_map_cam, "T_map_cam")
         if T.ndim != 2:
             raise InputError("render takes one (4, 4) pose; loop over a trajectory")
@@ -142,10 +155,7 @@ class SurveyRenderer:
         for ch in range(3):
             out[:, ch] = w0 * corners[:, ch] + u * corners[:, 3 + ch] + v * corners[:, 6 + ch]
         out *= shade[:, None]
-        out += np.float32(0.5)  # rounds in the uint8 cast below
         if not np.all(hit):
-            out[~hit] = self.sky(dirs[~hit]) + np.float32(0.5)
-        img = np.clip(out, 0, 255).astype(np.uint8).reshape(camera.height_px, camera.width_px, 3)
-        if return_depth:
-            return img, ans["t_hit"].numpy().reshape(camera.height_px, camera.width_px)
-        return img
+            out[~hit] = self.sky(dirs[~hit])
+        hw = (camera.height_px, camera.width_px)
+        return out.reshape(*hw, 3), ans["t_hit"].numpy().reshape(hw)

@@ -6,16 +6,23 @@ Recipe of :func:`run_survey`:
 2. plan the flight (:func:`virtr.survey.plan.plan_survey`) over the world extent, along its
    default route, terrain following its bare-ground heightfield and climbing over roofs and
    trees of its top surface;
-3. render each photo from the mesh (:class:`virtr.survey.render.SurveyRenderer`) and write it
-   as ``img_NNNNN.jpg`` (flight order) with EXIF GPS from the site's geo origin, focal length,
-   size, DateTimeOriginal and Make / Model, into a temporary folder;
-4. write ``survey_summary.json`` next to the photos and the true camera poses to
-   ``SITE/truth/survey_cameras.json`` (truth: never read by the estimator);
-5. swap the temporary folder in as ``SITE/images`` (a re-run replaces the whole set).
+3. fly it as a real drone would (:func:`virtr.survey.drone.fly_plan`, as real as
+   ``config.realism`` says): true attitude, true camera, GNSS and barometer readings;
+4. render each photo with the true camera from the mesh
+   (:class:`virtr.survey.render.SurveyRenderer`), pass it through the camera's optics and
+   sensor (:func:`virtr.survey.photo.develop`; not for the ``ideal`` realism) and write it as
+   ``img_NNNNN.jpg`` (flight order) with the *reported* EXIF GPS (geo origin + GNSS error),
+   the *nominal* focal length, size, DateTimeOriginal, Make / Model and DJI XMP tags
+   (:mod:`virtr.survey.xmp`), into a temporary folder;
+5. write ``survey_summary.json`` next to the photos (with the realism that rendered them,
+   which SfM reads) and the true cameras (intrinsics with distortion, poses, GNSS errors)
+   to ``SITE/truth/survey_cameras.json`` (truth: never read by the estimator);
+6. swap the temporary folder in as ``SITE/images`` (a re-run replaces the whole set).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import json
 import os
@@ -32,10 +39,14 @@ from virtr.core.errors import ConfigError, DataError, InputError
 from virtr.core.geo import enu_to_geodetic
 from virtr.io.atomic import atomic_dir, write_json
 from virtr.io.exif import write_jpeg
-from virtr.sensors.camera import PinholeCamera
+from virtr.sensors.camera import OpenCVCamera, PinholeCamera
 from virtr.survey.config import SurveyConfig
+from virtr.survey.drone import PHOTO_STREAM, DroneFlight, fly_plan
+from virtr.survey.photo import develop, motion_blur_px
 from virtr.survey.plan import SurveyPlan, plan_survey
+from virtr.survey.realism import IDEAL
 from virtr.survey.render import SurveyRenderer
+from virtr.survey.xmp import dji_xmp_packet
 from virtr.world.model import World
 
 GENERATOR = "virtr survey"
@@ -161,32 +172,55 @@ def run_survey(
     _check_replaceable(images)
 
     o = world.geo_origin
-    llh = enu_to_geodetic(plan.T_map_cam[:, :3, 3], o.lat_deg, o.lon_deg, o.alt_m)
+    real = config.realism
+    takeoff_z = float(hf.sample(plan.T_map_cam[:1, :2, 3])[0]) if len(plan) else 0.0
+    flight = fly_plan(plan, real, config.speed_mps, takeoff_z)
+    llh_true = enu_to_geodetic(flight.T_map_cam[:, :3, 3], o.lat_deg, o.lon_deg, o.alt_m)
+    llh = enu_to_geodetic(flight.gnss.xyz_m, o.lat_deg, o.lon_deg, o.alt_m)
     times = _times(config, plan.stamps_s)
     names = plan.image_names()
-    cam = plan.camera
+    cam, nominal = flight.camera, flight.nominal
+    exact = dataclasses.replace(real, name="ideal", seed=0) == IDEAL  # no optics or sensor
+    dz = None if exact else cam.ray_directions()[..., 2]
+    exposure_ev = np.zeros(len(names))
     t_render = t_write = 0.0
     t_start = time.perf_counter()
     with atomic_dir(images) as tmp:
         for i, name in enumerate(names):
             t0 = time.perf_counter()
-            rgb = renderer.render(cam, plan.T_map_cam[i])
+            if dz is None:  # the ideal survey: the exact render, byte for byte as before
+                rgb = renderer.render(cam, flight.T_map_cam[i])
+            else:
+                radiance, ray_m = renderer.render_float(cam, flight.T_map_cam[i])
+                z = (ray_m * dz)[np.isfinite(ray_m)]
+                depth = float(np.median(z)) if z.size else float("inf")
+                blur = motion_blur_px(
+                    flight.velocity_mps[i], flight.T_map_cam[i][:3, :3], cam.fx, depth,
+                    real.exposure_time_s,
+                )  # fmt: skip
+                info: dict[str, float] = {}
+                rng = np.random.default_rng([real.seed, PHOTO_STREAM, i])
+                rgb = develop(radiance, real, rng, (cam.cx, cam.cy), blur, info)
+                exposure_ev[i] = info["exposure_ev"]
             t1 = time.perf_counter()
+            tags = dict(flight.xmp[i], AbsoluteAltitude=float(llh[i, 2]))
             write_jpeg(
                 tmp / name,
                 rgb,
                 gps=(float(llh[i, 0]), float(llh[i, 1]), float(llh[i, 2])),
-                focal_px=cam.fx,
+                focal_px=nominal.fx,
                 datetime_original=times[i].strftime("%Y:%m:%d %H:%M:%S"),
                 subsec_ms=times[i].microsecond // 1000,
                 make=config.camera_make,
                 model=config.camera_model,
                 quality=config.render.jpeg_quality,
+                xmp=dji_xmp_packet(tags, config.camera_make, config.camera_model),
             )
             t_render += t1 - t0
             t_write += time.perf_counter() - t1
             progress(i + 1, len(names))
         n = len(names)
+        err = flight.gnss.error_xy_m
         figures: dict[str, Any] = {
             "num_photos": n,
             "photos_per_pass": plan.counts(),
@@ -195,41 +229,86 @@ def run_survey(
             "ms_per_photo_write": 1000.0 * t_write / n,
             "total_s": time.perf_counter() - t_start,
             "image_size_px": [cam.width_px, cam.height_px],
-            "hfov_deg": cam.hfov_deg,
+            "hfov_deg": nominal.hfov_deg,
             "density": config.density,
             "world": {"name": world.name, "seed": world.seed},
             "plan": plan.figures,
+            "realism": realism_marker(config),
+            "gps_horizontal_error_rms_m": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
+            "exposure_ev_range": [float(exposure_ev.min()), float(exposure_ev.max())],
         }
         write_json(
             tmp / SUMMARY_FILE,
-            {"generator": GENERATOR, "figures": figures, "config": config_to_dict(config)},
+            {
+                "generator": GENERATOR,
+                "realism": realism_marker(config),
+                "figures": figures,
+                "config": config_to_dict(config),
+            },
         )
-        cameras_path = write_cameras(site / "truth" / CAMERAS_FILE, plan, names, times, llh, o)
+        cameras_path = write_cameras(
+            site / "truth" / CAMERAS_FILE, plan, flight, names, times, llh_true, o, config
+        )
     return SurveyResult(images, cameras_path, figures)
+
+
+def realism_marker(config: SurveyConfig) -> dict[str, Any]:
+    """What SfM may know about the photos (``survey_summary.json["realism"]``): the realism
+    preset name and seed and whether the EXIF intrinsics are the exact truth."""
+    r = config.realism
+    return {"name": r.name, "seed": r.seed, "exact_intrinsics": r.is_ideal}
+
+
+def exact_intrinsics(images_dir: str | os.PathLike[str]) -> bool:
+    """Whether ``images_dir`` holds photos of an ideal ``virtr survey`` (exact EXIF pinhole).
+
+    True only when its ``survey_summary.json`` was written by virtr survey and says so, or
+    predates realism (no ``realism`` entry: those surveys were all ideal); False for real
+    photos and for realistic surveys, whose intrinsics SfM must estimate.
+    """
+    try:
+        data = json.loads((Path(images_dir) / SUMMARY_FILE).read_text())
+    except (OSError, ValueError):
+        return False
+    if not isinstance(data, dict) or data.get("generator") != GENERATOR:
+        return False
+    marker = data.get("realism")
+    return marker is None or bool(isinstance(marker, dict) and marker.get("exact_intrinsics"))
 
 
 def write_cameras(
     path: Path,
     plan: SurveyPlan,
+    flight: DroneFlight,
     names: list[str],
     times: list[dt.datetime],
     llh: np.ndarray,
     geo_origin: Any,
+    config: SurveyConfig,
 ) -> Path:
-    """Write the true camera of every photo as JSON (see :data:`CAMERA_CONVENTION`)."""
-    intr = plan.camera.to_dict()
+    """Write the true camera of every photo as JSON (see :data:`CAMERA_CONVENTION`): the true
+    intrinsics (``OPENCV`` with distortion unless ideal) and pose, the true DJI angles, and
+    the GNSS error of the photo's EXIF position."""
+    intr = flight.camera.to_dict()
+    g = flight.gnss
     rows = [
         {
             "name": name,
             "pass": plan.pass_types[i],
             "stamp_s": float(plan.stamps_s[i]),
             "time_utc": times[i].isoformat(timespec="milliseconds"),
-            "T_map_cam": plan.T_map_cam[i],
+            "T_map_cam": flight.T_map_cam[i],
             "intrinsics": intr,
             "height_agl_m": float(plan.height_agl_m[i]),
             "lat_deg": float(llh[i, 0]),
             "lon_deg": float(llh[i, 1]),
             "alt_m": float(llh[i, 2]),
+            "gimbal_ypr_deg": flight.angles_deg[i],
+            "gps_error_enu_m": [
+                float(g.error_xy_m[i, 0]),
+                float(g.error_xy_m[i, 1]),
+                float(g.xyz_m[i, 2] - flight.T_map_cam[i][2, 3]),
+            ],  # fmt: skip
         }
         for i, name in enumerate(names)
     ]
@@ -240,12 +319,20 @@ def write_cameras(
     }
     return write_json(
         path,
-        {"convention": CAMERA_CONVENTION, "geo_origin": origin, "camera": intr, "images": rows},
+        {
+            "convention": CAMERA_CONVENTION,
+            "geo_origin": origin,
+            "camera": intr,
+            "nominal_camera": flight.nominal.to_dict(),
+            "realism": config_to_dict(config.realism),
+            "images": rows,
+        },
     )
 
 
 def read_cameras(path: str | os.PathLike[str]) -> tuple[list[str], np.ndarray, PinholeCamera]:
-    """Read a ``survey_cameras.json``: image names, (N, 4, 4) ``T_map_cam`` and the camera.
+    """Read a ``survey_cameras.json``: image names, (N, 4, 4) ``T_map_cam`` and the camera
+    (its pinhole part; :func:`read_true_camera` gives the lens distortion too).
 
     Raises:
         DataError: missing or malformed file.
@@ -256,5 +343,18 @@ def read_cameras(path: str | os.PathLike[str]) -> tuple[list[str], np.ndarray, P
         names = [r["name"] for r in data["images"]]
         T = np.array([r["T_map_cam"] for r in data["images"]], dtype=np.float64).reshape(-1, 4, 4)
         return names, T, PinholeCamera.from_dict(data["camera"])
+    except (OSError, ValueError, KeyError, TypeError, InputError) as e:
+        raise DataError(f"cannot read survey cameras {path} ({e}); re-run `virtr survey`") from e
+
+
+def read_true_camera(path: str | os.PathLike[str]) -> OpenCVCamera:
+    """The true camera (with its lens distortion) of a ``survey_cameras.json``.
+
+    Raises:
+        DataError: missing or malformed file.
+    """
+    path = Path(path)
+    try:
+        return OpenCVCamera.from_dict(json.loads(path.read_text())["camera"])
     except (OSError, ValueError, KeyError, TypeError, InputError) as e:
         raise DataError(f"cannot read survey cameras {path} ({e}); re-run `virtr survey`") from e

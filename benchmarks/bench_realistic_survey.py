@@ -1,0 +1,209 @@
+"""Benchmark of SfM (+ MVS) on the twin's *realistic* survey: does the map keep its scale?
+
+Stages (timed; ``--site DIR --reuse`` skips a stage whose output exists):
+
+1. build the ``parking`` world (seed 0) as the site's truth;
+2. fly the survey at density 0.05 with ``--realism`` (default ``drone``: true focal length
+   +2 % off the EXIF value, principal point offset, barrel distortion k1 -0.11 / k2 0.03,
+   vignetting, noise, motion blur, auto-exposure, JPEG, 1-3 m GPS error with a slow bias,
+   barometric altitude 12 m off, DJI XMP tags; see ``virtr.survey.realism``);
+3. ``run_sfm`` with the parking benchmark's settings; intrinsics are refined (``auto``: the
+   photos are not an ideal survey), as on real photos;
+4. optionally ``run_mvs`` (``--mvs``) and the cloud-to-truth accuracy.
+
+Printed figures, against ``SITE/truth/survey_cameras.json`` (the truth the estimator never
+sees):
+
+- registered photos / all;
+- focal length found vs the true focal length (%), and vs the nominal EXIF value;
+- a Sim(3) fit of the SfM camera centres onto the true centres (Umeyama, ``virtr.core.sim3``):
+  its scale, the RMS residual, and after the fit the horizontal and vertical scale of the
+  camera network (least-squares ratio of centred coordinates);
+- the ground depth under the nadir cameras: median height of each nadir camera above the
+  sparse points under it (within 2 m in xy), SfM (after the Sim(3) fit) / truth; this is the
+  figure the nadir focal-length failure moves (ground 15 % too deep in the issue);
+- with ``--mvs``: cloud-to-truth median / p90 and ground completeness along the route;
+- wall time of each stage (the machine was shared when it was measured: say so).
+
+Bar (issue 12, after camera priors): focal within 0.5 % of the truth, horizontal / vertical
+scale within 0.3 %, cloud median <= 3 cm, p90 <= 10 cm, <= 15 min.
+
+Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--site DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+BAR = {"focal_pct": 0.5, "scale_pct": 0.3, "median_m": 0.03, "p90_m": 0.10, "total_s": 900.0}
+
+
+def focal_of(rec) -> list[tuple[str, float, list[float]]]:
+    """(model name, mean focal length px, all params) of every camera of a pycolmap model."""
+    out = []
+    for cam in rec.cameras.values():
+        idx = list(cam.focal_length_idxs())
+        p = np.asarray(cam.params, float)
+        out.append((cam.model.name, float(np.mean(p[idx])), [round(float(x), 5) for x in p]))
+    return out
+
+
+def scale_figures(site: Path) -> dict:
+    """Registered photos, Sim(3) scale and per-axis scales of SfM vs the true cameras."""
+    import pycolmap
+
+    from virtr.core.sim3 import apply_similarity, decompose_similarity, umeyama_sim3
+
+    truth = json.loads((site / "truth" / "survey_cameras.json").read_text())
+    rows = {r["name"]: r for r in truth["images"]}
+    rec = pycolmap.Reconstruction(str(site / "sfm"))
+    names = sorted(im.name for im in rec.images.values() if im.has_pose and im.name in rows)
+    by_name = {im.name: im for im in rec.images.values()}
+    est = np.array([np.asarray(by_name[n].projection_center()) for n in names])
+    tru = np.array([np.asarray(rows[n]["T_map_cam"])[:3, 3] for n in names])
+    S = umeyama_sim3(est, tru)
+    s, _, _ = decompose_similarity(S)
+    al = apply_similarity(S, est)
+    res = np.linalg.norm(al - tru, axis=1)
+    ca, ct = al - al.mean(axis=0), tru - tru.mean(axis=0)
+    h_scale = float(np.sum(ca[:, :2] * ct[:, :2]) / np.sum(ct[:, :2] ** 2))
+    v_scale = float(np.sum(ca[:, 2] * ct[:, 2]) / np.sum(ct[:, 2] ** 2))
+    # ground depth under the nadir cameras, from the sparse points (after the fit)
+    pts = np.array([p.xyz for p in rec.points3D.values()])
+    pts = apply_similarity(S, pts) if len(pts) else np.zeros((0, 3))
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pts[:, :2]) if len(pts) else None
+    ratios = []
+    for n, c_est in zip(names, al, strict=True):
+        r = rows[n]
+        if r["pass"] != "nadir" or tree is None:
+            continue
+        near = tree.query_ball_point(c_est[:2], 2.0)
+        if len(near) < 5:
+            continue
+        depth_est = c_est[2] - np.median(pts[near, 2])
+        ratios.append(depth_est / r["height_agl_m"])
+    true_f = float(truth["camera"]["fx"])
+    nominal_f = float(truth.get("nominal_camera", truth["camera"])["fx"])
+    return {
+        "registered": len(names),
+        "total": len(rows),
+        "cameras": focal_of(rec),
+        "true_focal_px": true_f,
+        "nominal_focal_px": nominal_f,
+        "sim3_scale": s,
+        "sim3_rms_m": float(np.sqrt(np.mean(res**2))),
+        "horizontal_scale": h_scale,
+        "vertical_scale": v_scale,
+        "ground_depth_ratio": float(np.median(ratios)) if ratios else float("nan"),
+        "nadir_cameras_with_ground": len(ratios),
+        "num_points3D": len(pts),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--density", type=float, default=0.05)
+    ap.add_argument("--realism", choices=("ideal", "drone"), default="drone")
+    ap.add_argument("--seed", type=int, default=0, help="realism seed")
+    ap.add_argument("--site", type=Path, default=None, help="site folder to write (and keep)")
+    ap.add_argument("--reuse", action="store_true", help="skip stages whose outputs exist")
+    ap.add_argument("--mvs", action="store_true", help="also run MVS and the cloud accuracy")
+    ap.add_argument("--refine", choices=("auto", "yes", "no"), default="auto",
+                    help="SfmConfig.refine_intrinsics")  # fmt: skip
+    args = ap.parse_args()
+
+    from virtr.reconstruct import SfmConfig, run_sfm
+    from virtr.survey import SurveyConfig, run_survey
+    from virtr.survey.realism import CameraRealism
+    from virtr.world.presets import build_world
+    from virtr.world.store import save_world
+
+    tmpdir = tempfile.TemporaryDirectory()
+    site = args.site or Path(tmpdir.name) / "site"
+    site.mkdir(parents=True, exist_ok=True)
+    times: dict[str, float] = {}
+    print(f"site {site}; cpu cores {os.cpu_count()}; realism {args.realism} seed {args.seed}")
+
+    t0 = time.perf_counter()
+    world = build_world("parking", 0)
+    if not (args.reuse and (site / "truth" / "world.json").is_file()):
+        save_world(world, site)
+    times["world"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    if not (args.reuse and (site / "images" / "survey_summary.json").is_file()):
+        real = CameraRealism.preset(args.realism, seed=args.seed)
+        res = run_survey(site, SurveyConfig(density=args.density, realism=real), world=world)
+        f = res.figures
+        print(f"survey: {f['num_photos']} photos {f['photos_per_pass']}, "
+              f"GPS horizontal error RMS {f['gps_horizontal_error_rms_m']:.2f} m, "
+              f"exposure {f['exposure_ev_range'][0]:+.2f}..{f['exposure_ev_range'][1]:+.2f} EV, "
+              f"{f['ms_per_photo']:.0f} ms/photo")  # fmt: skip
+    times["survey"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    if not (args.reuse and (site / "sfm" / "report.json").is_file()):
+        refine = {"auto": None, "yes": True, "no": False}[args.refine]
+        cfg = SfmConfig(
+            max_image_size_px=960, max_num_features=2048, matcher="spatial",
+            spatial_max_neighbors=15, spatial_max_distance_m=40.0, refine_intrinsics=refine,
+        )  # fmt: skip
+        r = run_sfm(site, cfg)
+        print("sfm:", r.summary().replace("\n", "\n  "))
+    times["sfm"] = time.perf_counter() - t0
+
+    fig = scale_figures(site)
+    for model, f_px, params in fig["cameras"]:
+        print(f"camera {model}: focal {f_px:.2f} px = "
+              f"{100 * (f_px / fig['true_focal_px'] - 1):+.2f} % vs truth "
+              f"{fig['true_focal_px']:.2f} px, {100 * (f_px / fig['nominal_focal_px'] - 1):+.2f}"
+              f" % vs EXIF {fig['nominal_focal_px']:.2f} px; params {params}")  # fmt: skip
+    print(f"registered {fig['registered']}/{fig['total']}; Sim(3) to the true centres: scale "
+          f"{fig['sim3_scale']:.5f}, RMS {fig['sim3_rms_m']:.3f} m; after it horizontal scale "
+          f"{100 * (fig['horizontal_scale'] - 1):+.3f} %, vertical scale "
+          f"{100 * (fig['vertical_scale'] - 1):+.3f} %; ground depth under nadir cameras "
+          f"{100 * (fig['ground_depth_ratio'] - 1):+.2f} % vs truth "
+          f"({fig['nadir_cameras_with_ground']} cameras, "
+          f"{fig['num_points3D']} points)")  # fmt: skip
+    acc = None
+    if args.mvs:
+        from bench_recon_parking import accuracy
+        from virtr.reconstruct.mvs import MvsConfig, run_mvs
+
+        t0 = time.perf_counter()
+        m = run_mvs(site, MvsConfig())
+        times["mvs"] = time.perf_counter() - t0
+        print("mvs:", m.summary().replace("\n", "\n  "))
+        acc = accuracy(m.recon.points_m, world)
+        comp = acc.get("completeness", float("nan"))
+        print(f"cloud to truth: median {acc['median_m']:.4f} m, p90 {acc['p90_m']:.4f} m, "
+              f"ground completeness along the route {comp:.3f}")  # fmt: skip
+    total = sum(v for k, v in times.items() if k != "world")
+    print("stage seconds:", {k: round(v, 1) for k, v in times.items()},
+          f"pipeline total {total:.0f} s (a shared 2-core machine: pessimistic)")  # fmt: skip
+    f_err = max(abs(f / fig["true_focal_px"] - 1) * 100 for _, f, _ in fig["cameras"])
+    verdict = {
+        "focal_pct": f_err <= BAR["focal_pct"],
+        "scale_pct": max(abs(fig["horizontal_scale"] - 1), abs(fig["vertical_scale"] - 1),
+                         abs(fig["ground_depth_ratio"] - 1)) * 100 <= BAR["scale_pct"],
+        "total_s": total <= BAR["total_s"],
+    }  # fmt: skip
+    if acc is not None:
+        verdict["median_m"] = acc["median_m"] <= BAR["median_m"]
+        verdict["p90_m"] = acc["p90_m"] <= BAR["p90_m"]
+    print("bar:", BAR, "pass:", verdict)
+
+
+if __name__ == "__main__":
+    main()
