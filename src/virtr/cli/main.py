@@ -18,6 +18,7 @@ def build_parser() -> argparse.ArgumentParser:
         evaluate_cmd,
         experiment_cmd,
         export_cmd,
+        forecast_cmd,
         map_cmd,
         reconstruct_cmd,
         repeat_cmd,
@@ -47,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     teach_cmd.register(sub)
     teach_drive_cmd.register(sub)
     map_cmd.register(sub)
+    forecast_cmd.register(sub)
     repeat_cmd.register(sub)
     replay_cmd.register(sub)
     evaluate_cmd.register(sub)

@@ -49,7 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     ls = rsub.add_parser("list", help="the site's routes, one per line")
     ls.add_argument("--site", type=Path, required=True, help="site folder")
     ls.set_defaults(func=run_route_list)
-    sh = rsub.add_parser("show", help="a route's map as JSON (vertices, submaps, parameters)")
+    sh = rsub.add_parser(
+        "show", help="a route's map as JSON (vertices, submaps, parameters, forecast)"
+    )
     sh.add_argument("--site", type=Path, required=True, help="site folder")
     sh.add_argument("--route", required=True, help="route name")
     sh.set_defaults(func=run_route_show)
@@ -109,6 +111,9 @@ def run_route_show(args: argparse.Namespace) -> int:
     if info.get("has_map") and recon_json.is_file():
         current = json.loads(recon_json.read_text()).get("sha256", {}).get("cloud.ply")
         info["map_matches_current_recon"] = current == info.get("cloud_sha256")
+    from virtr.forecast.outputs import forecast_status
+
+    info["forecast"] = forecast_status(args.site, args.route)  # dict, or "not run"
     print(json.dumps(info, indent=2, default=str))
     return 0
 

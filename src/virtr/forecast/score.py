@@ -1,0 +1,115 @@
+"""How well a forecast predicted a repeat: hit and false-alarm rates per stretch.
+
+A stretch is *weak in the repeat* when it overlaps one of the run's stretches of weak
+localization as the evaluation defines them (:func:`virtr.evaluate.runs.weak_stretches_m`:
+scans driven without an accepted registration, dead reckoning or lost, merged, at least
+0.5 m long). Only the stretches the repeat drove are scored: those it covered for at least
+half their length, and the one it stopped in when its weak localization lies there.
+
+Example:
+    >>> import numpy as np
+    >>> from virtr.forecast.localizability import Stretch
+    >>> def st(i, q):
+    ...     return Stretch(i, 5.0 * i, 5.0 * i + 5, q, (), 5, 0, 1.0, 1.0, 0.0,
+    ...                    np.zeros((0, 2)), np.zeros(0))
+    >>> s = score_stretches([st(0, "good"), st(1, "weak"), st(2, "weak")], [(6.0, 9.0)], 15.0)
+    >>> s.hits, s.misses, s.false_alarms, s.correct_good
+    (1, 0, 1, 1)
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from virtr.core.errors import DataError
+from virtr.forecast.localizability import Stretch
+
+
+@dataclass(frozen=True)
+class ForecastScore:
+    """Confusion counts of forecast-weak against repeat-weak stretches.
+
+    Attributes:
+        scored: stretches the repeat drove. hits: weak in both. misses: weak in the repeat
+            only. false_alarms: forecast weak, good in the repeat. correct_good: good in both.
+        repeat_weak_m: the repeat's weak intervals (start, end), teach arc length, m.
+        reached_m: how far along the teach path the repeat got, m.
+    """
+
+    scored: int
+    hits: int
+    misses: int
+    false_alarms: int
+    correct_good: int
+    repeat_weak_m: tuple[tuple[float, float], ...]
+    reached_m: float
+
+    @property
+    def hit_rate(self) -> float | None:
+        """Share of the repeat's weak stretches the forecast flagged (None: there were none)."""
+        n = self.hits + self.misses
+        return self.hits / n if n else None
+
+    @property
+    def false_alarm_rate(self) -> float | None:
+        """Share of the repeat's good stretches the forecast flagged (None: there were none)."""
+        n = self.false_alarms + self.correct_good
+        return self.false_alarms / n if n else None
+
+    @property
+    def false_discovery_rate(self) -> float | None:
+        """Share of the flagged (scored) stretches that the repeat drove well (None: none)."""
+        n = self.hits + self.false_alarms
+        return self.false_alarms / n if n else None
+
+
+def score_stretches(
+    stretches: Sequence[Stretch],
+    repeat_weak_m: Sequence[tuple[float, float]],
+    reached_m: float,
+) -> ForecastScore:
+    """Score forecast stretches against a repeat's weak intervals (module docstring).
+
+    Args:
+        stretches: the forecast's stretches.
+        repeat_weak_m: (start, end) teach arc lengths of the repeat's weak localization, m.
+        reached_m: the farthest teach arc length the repeat reached, m.
+    """
+    weak_iv = [(float(a), float(b)) for a, b in repeat_weak_m]
+    counts = {"h": 0, "m": 0, "f": 0, "c": 0}
+    scored = 0
+    for s in stretches:
+        length = s.end_m - s.start_m
+        covered = min(s.end_m, reached_m) - s.start_m
+        r_weak = any(a < s.end_m and b > s.start_m and a < reached_m for a, b in weak_iv)
+        if covered < 0.5 * length and not (r_weak and covered > 0):
+            continue
+        scored += 1
+        key = ("h" if s.weak else "m") if r_weak else ("f" if s.weak else "c")
+        counts[key] += 1
+    return ForecastScore(scored, counts["h"], counts["m"], counts["f"], counts["c"],
+                         tuple(weak_iv), float(reached_m))  # fmt: skip
+
+
+def run_weak_stretches(run_dir: str | os.PathLike[str]) -> tuple[list[tuple[float, float]], float]:
+    """The repeat's weak intervals (m, evaluation's definition) and how far it got (m).
+
+    Raises:
+        DataError: the run folder has no readable log.npz (re-run the repeat).
+    """
+    from virtr.evaluate.runs import weak_stretches_m
+
+    log = Path(run_dir) / "log.npz"
+    try:
+        with np.load(log) as z:
+            status, arc = z["status"], z["arc_length_m"].astype(np.float64)
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"cannot read {log} ({exc}); re-run `virtr repeat`") from None
+    if len(arc) == 0:
+        return [], 0.0
+    return weak_stretches_m(status, arc), float(np.max(arc))
