@@ -130,5 +130,11 @@ def test_survey_writes_photos_and_summary(tmp_path):
     lat, lon, _alt = read_gps(photos[0])
     origin = json.loads((site / "site.json").read_text())["geo_origin"]
     assert abs(lat - origin["lat_deg"]) < 1e-3 and abs(lon - origin["lon_deg"]) < 1e-3
-    assert main(["survey", "--site", str(site), "--density", "0.01", *small]) == 0
+    assert figures["realism"]["name"] == "drone"  # the default: a real drone camera
+    assert (
+        main(["survey", "--site", str(site), "--density", "0.01", "--realism", "ideal", *small])
+        == 0
+    )
     assert len(list((site / "images").glob("*.jpg"))) < len(photos)
+    summary = json.loads((site / "images" / "survey_summary.json").read_text())
+    assert summary["realism"] == {"name": "ideal", "seed": 0, "exact_intrinsics": True}

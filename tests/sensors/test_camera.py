@@ -78,3 +78,40 @@ def test_invalid_intrinsics_raise(args):
 def test_invalid_fov_raises():
     with pytest.raises(InputError, match="field of view"):
         PinholeCamera.from_fov(180.0, 10, 10)
+
+
+def test_opencv_camera_matches_opencv_and_inverts_its_distortion():
+    import cv2
+
+    from virtr.sensors.camera import OpenCVCamera
+
+    pin = PinholeCamera(960, 540, 544.0, 543.0, 478.1, 276.5)
+    cam = OpenCVCamera(pin, k1=-0.11, k2=0.03, p1=-9e-5, p2=-3e-4)
+    rng = np.random.default_rng(5)
+    p = np.column_stack([rng.uniform(-8, 8, 300), rng.uniform(-4, 4, 300), np.full(300, 9.0)])
+    dist = np.array([cam.k1, cam.k2, cam.p1, cam.p2])
+    uv_cv = cv2.projectPoints(p, np.zeros(3), np.zeros(3), pin.K, dist)[0].reshape(-1, 2)
+    assert np.allclose(cam.project(p), uv_cv, atol=1e-8)
+    # every pixel centre's ray projects back onto that pixel centre
+    rays = cam.ray_directions()
+    assert rays.shape == (540, 960, 3)
+    back = cam.project(rays.reshape(-1, 3) * 5.0)
+    assert np.abs(back - pin.pixel_centers().reshape(-1, 2)).max() < 1e-8
+    # barrel: the corner ray points further out than the pinhole's
+    assert abs(rays[0, 0, 0] / rays[0, 0, 2]) > abs(
+        pin.ray_directions()[0, 0, 0] / pin.ray_directions()[0, 0, 2]
+    )
+    assert OpenCVCamera.from_dict(cam.to_dict()) == cam
+    assert cam.to_dict()["model"] == "OPENCV" and PinholeCamera.from_dict(cam.to_dict()) == pin
+    zero = OpenCVCamera(pin)
+    assert np.allclose(zero.ray_directions(), pin.ray_directions(), atol=1e-15)
+
+
+def test_opencv_camera_refuses_a_lens_that_folds_over():
+    from virtr.sensors.camera import OpenCVCamera
+
+    cam = OpenCVCamera(PinholeCamera.from_fov(84.0, 96, 54), k1=-0.4)
+    with pytest.raises(InputError, match="folds over"):
+        cam.ray_directions()
+    with pytest.raises(InputError, match="finite"):
+        OpenCVCamera(PinholeCamera.from_fov(84.0, 96, 54), k1=float("inf"))

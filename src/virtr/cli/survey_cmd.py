@@ -18,8 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Plan the paper's flight over SITE's ground-truth world (nadir grid at ~20 m, "
             "forward-looking passes at 5 and 10 m along the default route, a 45 deg oblique "
             "orbit at ~15 m; a photo every 0.5 m at 2.5 Hz, 84 deg FOV), render each photo from "
-            "the mesh and write SITE/images/*.jpg with EXIF GPS and SITE/truth/survey_cameras.json"
-            " (true poses). Writes SITE/images/summary.json."
+            "the mesh and write SITE/images/*.jpg with EXIF GPS, DJI XMP tags and "
+            "SITE/truth/survey_cameras.json (true cameras). The default --realism drone renders "
+            "what a real drone camera gives: true intrinsics off the EXIF values (focal +2 %, "
+            "principal point, lens distortion), vignetting, noise, motion blur, auto-exposure, "
+            "1-3 m GPS error, barometric altitude with an offset; --realism ideal renders exact "
+            "pinhole photos with exact GPS. Writes SITE/images/summary.json."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -34,6 +38,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=960, help="image width, pixels")
     p.add_argument("--height", type=int, default=540, help="image height, pixels")
     p.add_argument("--hfov", type=positive_float, default=84.0, help="horizontal FOV, degrees")
+    p.add_argument(
+        "--realism",
+        choices=("drone", "ideal"),
+        default="drone",
+        help="camera and GNSS realism preset (virtr.survey.realism): drone = a small DJI-class "
+        "camera with standalone GPS; ideal = exact pinhole, exact GPS (SfM then holds the "
+        "intrinsics)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the realism's random draws")
     p.add_argument("--no-nadir", action="store_true", help="skip the nadir grid at ~20 m")
     p.add_argument("--no-forward", action="store_true", help="skip the forward-looking passes")
     p.add_argument("--no-oblique", action="store_true", help="skip the 45 deg oblique orbit")
@@ -43,8 +56,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_survey_cmd(args: argparse.Namespace) -> int:
     """Parse -> SurveyConfig -> run_survey -> SITE/images/summary.json."""
     from virtr.survey import SurveyConfig, run_survey
+    from virtr.survey.realism import CameraRealism
 
     cfg = SurveyConfig(
+        realism=CameraRealism.preset(args.realism, seed=args.seed),
         density=args.density,
         width_px=args.width,
         height_px=args.height,
@@ -62,5 +77,10 @@ def run_survey_cmd(args: argparse.Namespace) -> int:
     if sys.stderr.isatty():
         print(file=sys.stderr)
     write_summary(result.images_dir, "survey", result.figures, cfg)
-    print(f"{result.num_photos} photos -> {result.images_dir}, true poses {result.cameras_path}")
+    f = result.figures
+    print(
+        f"{result.num_photos} photos ({args.realism} realism, seed {args.seed}, GPS error RMS "
+        f"{f['gps_horizontal_error_rms_m']:.2f} m) -> {result.images_dir}, true cameras "
+        f"{result.cameras_path}"
+    )
     return 0
