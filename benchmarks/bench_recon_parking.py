@@ -4,7 +4,9 @@ Stages (each timed; with ``--site DIR --reuse`` a stage whose output already exi
 so a long run can be resumed or the MVS stage re-tuned alone):
 
 1. build the ``parking`` world (seed 0) and save it as the site's truth;
-2. fly the survey (default density 0.05: ~290 photos at 960 x 540, 51 % nadir forward overlap);
+2. fly the survey (default density 0.05: ~290 photos at 960 x 540, 51 % nadir forward overlap)
+   with the *ideal* camera (``realism=IDEAL``; see ``bench_realistic_survey.py`` for the
+   realistic drone camera);
 3. ``run_sfm`` (SIFT at native size, <= 2048 features, spatial GPS matching with 15
    neighbours, incremental mapper with a bounded bundle-adjustment budget, intrinsics held at
    the survey camera's exact EXIF values) -> georegistered SITE/sfm;
@@ -130,7 +132,11 @@ def main() -> None:
 
     t0 = time.perf_counter()
     if not (args.reuse and (site / "images" / "survey_summary.json").is_file()):
-        scfg = SurveyConfig(density=args.density, oblique=not args.no_oblique)
+        # the ideal camera (exact pinhole, exact GPS): this benchmark measures the pipeline on
+        # exact photos; bench_realistic_survey.py flies the realistic drone camera
+        from virtr.survey.realism import IDEAL
+
+        scfg = SurveyConfig(density=args.density, oblique=not args.no_oblique, realism=IDEAL)
         res = run_survey(site, scfg, world=world)
         f = res.figures
         print(f"survey: {f['num_photos']} photos {f['photos_per_pass']}, "
