@@ -63,6 +63,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="cast the LiDAR in this process (slower; the same scans)",
     )
+    p.add_argument(
+        "--wheel-odometry",
+        action="store_true",
+        help="the Warthog's wheel odometry as the motion prior (default: constant velocity); "
+        "with it the odometry corrects only the pose directions a scan observes",
+    )
     p.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
     p.set_defaults(func=run_repeat_cmd)
 
@@ -72,6 +78,7 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
     from virtr.core.config import replace_checked
     from virtr.core.errors import InputError
     from virtr.repeat.loop import RepeatConfig, run_repeat
+    from virtr.sensors.wheel_odometry import WheelOdometryConfig
     from virtr.world.changes import RepeatDayConfig
 
     if args.repeats < 1:
@@ -106,6 +113,7 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
             if args.compute_latency is None
             else args.compute_latency,
             lidar_process=not args.lidar_in_process,
+            wheel_odometry=WheelOdometryConfig() if args.wheel_odometry else None,
             estimator=est,
             speed=replace_checked(base.speed, cruise_speed_mps=args.cruise),
         )

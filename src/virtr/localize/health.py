@@ -4,7 +4,10 @@ A localization is trusted when the live scan matched enough of the submap (match
 the registration was well conditioned: the smallest eigenvalues of its Gauss-Newton Hessian
 (per matched point) show a degenerate, feature-poor scene (a flat field, a long wall) where a
 direction of the pose is not observed. Between trusted localizations the robot dead-reckons on
-its LiDAR odometry, within limits of time and distance; beyond them it is lost.
+its LiDAR odometry, within limits of time and distance; beyond them it is lost. When the robot
+has wheel odometry (:attr:`HealthMonitor.wheel_odometry`), its odometry keeps a metric motion
+prior even where the scans observe only part of the pose (a flat field), and dead reckoning
+may last longer: separate limits, ``max_dead_reckoning_wheel_s`` / ``_m``.
 
 Example:
     >>> h = HealthMonitor(HealthConfig())
@@ -54,6 +57,14 @@ class HealthConfig:
     """Dead reckoning longer than this since the last accepted localization is 'lost', s."""
     max_dead_reckoning_m: float = 5.0
     """Dead reckoning farther than this since the last accepted localization is 'lost', m."""
+    max_dead_reckoning_wheel_s: float = 600.0
+    """With wheel odometry: the time limit of dead reckoning, s. Long enough to cross a
+    feature-poor field at the repeat's speed (the grassy preset's 253 m loop takes ~330 s);
+    the position then drifts with the wheel odometry (with the default slip model ~1-4 % of
+    the distance driven on grass, mostly in turns), which the estimate cannot see: the weak
+    stretches are reported, and the corridor check still stops a robot that leaves the path."""
+    max_dead_reckoning_wheel_m: float = 300.0
+    """With wheel odometry: the distance limit of dead reckoning, m (see the time limit)."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -61,6 +72,8 @@ class HealthConfig:
             "max_rotation_change_deg",
             "max_dead_reckoning_s",
             "max_dead_reckoning_m",
+            "max_dead_reckoning_wheel_s",
+            "max_dead_reckoning_wheel_m",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -95,6 +108,8 @@ class HealthMonitor:
         self.config = config
         self._t_loc = -math.inf
         self._s_loc = -math.inf
+        self.wheel_odometry = False
+        """The odometry has a wheel-odometry prior: the ``_wheel`` dead-reckoning limits apply."""
 
     def reason_rejected(
         self,
@@ -138,9 +153,14 @@ class HealthMonitor:
             self._t_loc, self._s_loc = t_s, odometry_distance_m
         dt, ds = t_s - self._t_loc, odometry_distance_m - self._s_loc
         c = self.config
+        max_s, max_m = (
+            (c.max_dead_reckoning_wheel_s, c.max_dead_reckoning_wheel_m)
+            if self.wheel_odometry
+            else (c.max_dead_reckoning_s, c.max_dead_reckoning_m)
+        )
         if accepted:
             state = LOCALIZED
-        elif dt > c.max_dead_reckoning_s or ds > c.max_dead_reckoning_m:
+        elif dt > max_s or ds > max_m:
             state = LOST
         else:
             state = DEAD_RECKONING

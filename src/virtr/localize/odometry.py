@@ -4,10 +4,13 @@ The per-sweep recipe of :meth:`LidarOdometry.register_scan` (kiss-icp's, with LT
 point-to-plane ICP):
 
 1. validate the sweep and its stamp (empty, duplicate or backwards, after a gap);
-2. predict the pose with the constant-velocity model;
+2. predict the pose: with the wheel odometry's increment when it is given (:attr:`wheel`),
+   else with the constant-velocity model;
 3. deskew and preprocess the sweep (crop, body removal, voxel, cap) into base_link;
 4. register it to the local map, starting from the prediction (then, if that fails, from
-   slower-motion priors);
+   slower-motion priors); with a wheel prior, correct only the directions the sweep observes
+   (:mod:`virtr.localize.degeneracy`: on flat ground z, roll, pitch) and keep the wheel
+   odometry in the others;
 5. update the local map with the registered sweep;
 6. update the velocity model (on its first estimate, restart the map from this sweep deskewed
    with it: the sweeps before could not be deskewed).
@@ -29,6 +32,7 @@ import numpy as np
 
 from virtr.core.errors import ConfigError, InputError
 from virtr.core.se3 import exp, inverse, log, validate_pose
+from virtr.localize.degeneracy import DegeneracyConfig, register_observed
 from virtr.localize.preprocess import (
     Cloud,
     PreprocessConfig,
@@ -38,6 +42,7 @@ from virtr.localize.preprocess import (
 )
 from virtr.localize.registration import RegistrationConfig, RegistrationResult, register
 from virtr.localize.voxel_map import VoxelMap, VoxelMapConfig
+from virtr.localize.wheel_prior import WheelTrack
 
 
 @dataclass(frozen=True)
@@ -82,6 +87,9 @@ class OdometryConfig:
     converged, well-matched one and restart that history."""
     rmse_history: int = 10
     """Accepted sweeps in those medians."""
+    degeneracy: DegeneracyConfig = field(default_factory=DegeneracyConfig)
+    """With a wheel-odometry prior: the pose directions a registration counts as observed
+    (the others keep the wheel prior). Unused without wheel odometry."""
     fallback_priors: bool = True
     """When the registration from the constant-velocity prediction is not accepted, retry
     from the prediction without its rotation, then from the last pose (swinging, hand-held
@@ -194,6 +202,9 @@ class LidarOdometry:
         self._first_stamp = 0
         self._history: deque[tuple[float, float]] = deque(maxlen=self.config.rmse_history)
         self._relative_refusals = 0
+        self.wheel: WheelTrack | None = None
+        """The base's wheel odometry (the caller adds its samples), or None: predict with
+        constant velocity. Used for a sweep whose times it covers."""
 
     @property
     def T_odom_base(self) -> np.ndarray:
@@ -206,10 +217,21 @@ class LidarOdometry:
         return self._twist.copy()
 
     def predict(self, stamp_ns: int) -> np.ndarray:
-        """(4, 4) constant-velocity prediction of the pose at ``stamp_ns``."""
+        """(4, 4) prediction of the pose at ``stamp_ns``: the last pose composed with the wheel
+        odometry's increment when :attr:`wheel` covers the interval, else constant velocity."""
+        step = self._wheel_step(stamp_ns)
+        if step is not None:
+            return self._T @ step
         if self._t_ns is None:  # the first sweep: its stamp is the initial pose's time
             return self._T @ exp(self._twist * ((int(stamp_ns) - self._first_stamp) * 1e-9))
         return self._T @ exp(self._twist * ((int(stamp_ns) - self._t_ns) * 1e-9))
+
+    def _wheel_step(self, stamp_ns: int) -> np.ndarray | None:
+        """(4, 4) wheel-odometry motion from the last pose's time to ``stamp_ns``, or None."""
+        since = self._first_stamp if self._t_ns is None else self._t_ns
+        if self.wheel is None or not self.wheel.covers(since, int(stamp_ns)):
+            return None
+        return self.wheel.relative(since, int(stamp_ns))
 
     def register_scan(
         self,
@@ -342,6 +364,9 @@ class LidarOdometry:
         """(result, None) from the prediction if acceptable; else the acceptable result with
         the most inliers from the fallback priors; else (last result, why not)."""
         cfg = self.config.registration
+        if self._wheel_step(t_ref) is not None:  # wheel prior: correct what the sweep observes
+            first = register_observed(cloud, target, T_pred, cfg, self.config.degeneracy).result
+            return first, self._why_not_accepted(first)
         first = register(cloud, target, T_pred, cfg)
         why = self._why_not_accepted(first)
         if why is None:

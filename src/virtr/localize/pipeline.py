@@ -4,7 +4,12 @@ Per scan: odometry registers the scan to its local map (predict, deskew, preproc
 register, update); the localization chain composes the odometry increment onto its trunk-relative
 pose and registers the same preprocessed cloud to the trunk's submap. A scan the odometry
 cannot use (empty, non-finite, out of order) is not localized either: the estimate
-dead-reckons on the constant-velocity prediction and says so.
+dead-reckons on the odometry's prediction and says so.
+
+With wheel odometry (:meth:`RepeatEstimator.add_wheel_odometry`: the base's odometry messages,
+as a robot has them), the odometry predicts with the wheel increments instead of constant
+velocity, corrects only the pose directions a scan observes, and the health allows longer
+dead reckoning. Without it nothing changes.
 
 This is what runs on a robot: scans and the teach map in, ``T_trunk_base`` out.
 """
@@ -25,6 +30,7 @@ from virtr.localize.chain import (
     TeachVertices,
 )
 from virtr.localize.odometry import LidarOdometry, OdometryConfig
+from virtr.localize.wheel_prior import WheelTrack
 
 
 @dataclass(frozen=True)
@@ -85,6 +91,19 @@ class RepeatEstimator:
         self.config = config or EstimatorConfig()
         self.odometry = LidarOdometry(self.config.odometry, T_base_lidar)
         self.chain = LocalizationChain(vertices, submaps, self.config.chain)
+        self.wheel: WheelTrack | None = None
+        """The wheel odometry received so far (None: none, constant-velocity prior)."""
+
+    def add_wheel_odometry(self, stamp_ns: int, T_wodom_base: np.ndarray) -> None:
+        """Receive one wheel-odometry message: base_link's (4, 4) pose in the base's own odom
+        frame at ``stamp_ns`` (ns, the scans' clock). Feed them in time order, at least up to
+        each scan's end before :meth:`process`; from the first one on, the odometry uses them
+        as its motion prior."""
+        if self.wheel is None:
+            self.wheel = WheelTrack()
+            self.odometry.wheel = self.wheel
+            self.chain.health.wheel_odometry = True
+        self.wheel.add(stamp_ns, T_wodom_base)
 
     def start(self, trunk_index: int = 0, T_trunk_base: np.ndarray | None = None) -> None:
         """Begin at a teach vertex with an operator's hint (default: on the vertex itself)."""

@@ -25,7 +25,7 @@ import re
 import time
 from collections import Counter, deque
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +49,7 @@ from virtr.repeat.record import (
 )
 from virtr.repeat.teachmap import TeachMap, open_teach_map
 from virtr.repeat.truthframe import teach_path_in_truth, teach_to_truth
+from virtr.sensors.wheel_odometry import WheelOdometryConfig
 from virtr.sim.twin import PendingScan, TwinRobot
 from virtr.world.changes import RepeatDayConfig
 
@@ -89,6 +90,10 @@ class RepeatConfig:
     """Add the run's repeat vertices and edges to the route's pose graph."""
     repeat_vertex_spacing_m: float = 0.3
     """Spacing of repeat vertices along the estimated path, metres."""
+    wheel_odometry: WheelOdometryConfig | None = None
+    """The Warthog's wheel odometry, handed to the estimator as its motion prior (what the
+    robot's base publishes; ``virtr repeat --wheel-odometry``); None: none, the LiDAR
+    odometry predicts with constant velocity."""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     """Odometry and localization."""
     mpc: MpcConfig = field(default_factory=MpcConfig)
@@ -194,7 +199,13 @@ def run_repeat(
         world = _world(site, cfg)
         truth = teach_to_truth(site, tmap.source)
         V = tmap.vertices
-        robot = TwinRobot(world, cfg.lidar_preset, seed=cfg.seed, lidar_process=cfg.lidar_process)
+        robot = TwinRobot(
+            world,
+            cfg.lidar_preset,
+            seed=cfg.seed,
+            lidar_process=cfg.lidar_process,
+            wheel_odometry=cfg.wheel_odometry,
+        )
         stack.callback(robot.close)
         fx, fy, fyaw = cfg.start_offset_m
         T_start = truth.start_pose(V.T_map_vertex[0]) @ se3.pose_from_xyz_yaw(
@@ -203,8 +214,16 @@ def run_repeat(
         robot.reset(T_start[0, 3], T_start[1, 3], float(se3.yaw_of(T_start)))
         estimator = RepeatEstimator(V, tmap.submap, robot.T_base_lidar, cfg.estimator)
         estimator.start(0)
+        for w_sample in robot.wheel_odometry_samples():  # the base's odometry, as it arrives
+            estimator.add_wheel_odometry(w_sample.stamp_ns, w_sample.T_odom_base)
         tracker = PathTracker(_path_xyyaw(V.T_map_vertex), cfg.mpc, cfg.speed, cfg.tracker)
-        supervisor = SafetySupervisor(cfg.supervisor)
+        sup_cfg = cfg.supervisor
+        if cfg.wheel_odometry is not None:  # dead reckoning on wheel odometry may last longer
+            wheel_s = cfg.estimator.chain.health.max_dead_reckoning_wheel_s
+            sup_cfg = replace(
+                sup_cfg, max_dead_reckoning_s=max(sup_cfg.max_dead_reckoning_s, wheel_s)
+            )
+        supervisor = SafetySupervisor(sup_cfg)
         length = float(V.arc_length_m[-1])
         max_t = cfg.max_duration_s or (length / 0.4 + 30.0)
         dt = 1.0 / cfg.control_rate_hz
@@ -279,6 +298,8 @@ def run_repeat(
                     break
             for pending in robot.step_pending(v, w, dt):
                 inbox.append((robot.time_s + cfg.compute_latency_s, robot.time_s, pending))
+            for w_sample in robot.wheel_odometry_samples():
+                estimator.add_wheel_odometry(w_sample.stamp_ns, w_sample.T_odom_base)
         wall = time.perf_counter() - wall0
         if len(log) == 0:
             raise SimulationError("the repeat received no LiDAR scan; check the LiDAR preset")

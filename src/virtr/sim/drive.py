@@ -2,7 +2,8 @@
 
 Per control tick (20 Hz) the recipe is: read the true pose, ask the path follower for (v, omega),
 advance the physics; whenever a LiDAR sweep completes, cast it along the true trajectory of that
-sweep (so it is motion-distorted like a real one) and write it with odometry and TF.
+sweep (so it is motion-distorted like a real one) and write it with odometry and TF; the base's
+wheel odometry (50 Hz) goes to its Clearpath topic as it is sampled.
 """
 
 from __future__ import annotations
@@ -16,12 +17,14 @@ import numpy as np
 from virtr.core import path as P
 from virtr.core import se3
 from virtr.core.errors import InputError
+from virtr.sensors.wheel_odometry import WHEEL_ODOM_TOPIC, WheelOdometryConfig
 from virtr.sim.follower import FollowerConfig, PurePursuit
 from virtr.world.model import World
 
 LIDAR_FRAME = "os_sensor"
 SCAN_TOPIC = "/ouster/points"
 ODOM_TOPIC = "/ground_truth/odom"
+WHEEL_ODOM_FRAME = "odom"
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,9 @@ class DriveConfig:
     """Seed of sensor noise and physics."""
     follower: FollowerConfig = field(default_factory=FollowerConfig)
     """The pure-pursuit path follower."""
+    wheel_odometry: WheelOdometryConfig | None = field(default_factory=WheelOdometryConfig)
+    """The base's wheel odometry, recorded on ``/warthog_velocity_controller/odom`` (None: not
+    recorded)."""
 
 
 @dataclass(frozen=True)
@@ -117,8 +123,10 @@ def drive_route(
     """Drive ``route_xy_m`` (N, 2, map frame) in ``world`` and record a ROS 2 bag at ``bag_path``.
 
     The bag holds ``/ouster/points`` (PointCloud2 in ``os_sensor``), ``/ground_truth/odom``
-    (Odometry map -> base_link), ``/tf`` (map -> base_link) and ``/tf_static``
-    (base_link -> os_sensor). It is written atomically: on error no bag is left behind.
+    (Odometry map -> base_link), ``/warthog_velocity_controller/odom`` (the base's wheel
+    odometry, Odometry odom -> base_link, 50 Hz, with ``config.wheel_odometry``), ``/tf`` (map
+    -> base_link) and ``/tf_static`` (base_link -> os_sensor). It is written atomically: on
+    error no bag is left behind.
     """
     from virtr.io.rosbag import BagWriter
     from virtr.sim.twin import TwinRobot
@@ -129,7 +137,9 @@ def drive_route(
         raise InputError("control_rate_hz must be > 0")
     follower = PurePursuit(route_xy_m, cfg.follower)
     lidar = cfg.lidar_preset if cfg.record_lidar else None
-    robot = TwinRobot(world, lidar, lidar_every=cfg.lidar_every, seed=cfg.seed)
+    robot = TwinRobot(
+        world, lidar, lidar_every=cfg.lidar_every, seed=cfg.seed, wheel_odometry=cfg.wheel_odometry
+    )
     robot.reset_on_route(follower.route_xy_m)
     T_base_lidar = robot.T_base_lidar
     dt = 1.0 / cfg.control_rate_hz
@@ -156,6 +166,15 @@ def drive_route(
                 ODOM_TOPIC, stamp_ns, "map", "base_link", T, [v_lin, 0, 0, 0, 0, w_yaw]
             )
             bag.write_tf(stamp_ns, [("map", "base_link", T)])
+            for w_odom in robot.wheel_odometry_samples():  # up to now
+                bag.write_odometry(
+                    WHEEL_ODOM_TOPIC,
+                    w_odom.stamp_ns,
+                    WHEEL_ODOM_FRAME,
+                    "base_link",
+                    w_odom.T_odom_base,
+                    w_odom.twist_base,
+                )
             if follower.done or robot.time_s >= max_t or follower.progress_m >= max_d:
                 break
             for scan in robot.step(v, w, dt):

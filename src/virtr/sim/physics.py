@@ -157,6 +157,7 @@ class WarthogSim:
         joints = [mujoco.mj_name2id(m, obj.mjOBJ_JOINT, n) for n in WHEEL_NAMES]
         self._wheel_geoms = np.array([mujoco.mj_name2id(m, obj.mjOBJ_GEOM, n) for n in WHEEL_NAMES])
         self._wheel_dofs = np.array([m.jnt_dofadr[j] for j in joints])
+        self._wheel_qpos = np.array([m.jnt_qposadr[j] for j in joints])
         self._base_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base_link")
         self._time0_s = 0.0
         self._cmd = (0.0, 0.0)
@@ -316,6 +317,12 @@ class WarthogSim:
     def wheel_speeds_radps(self) -> np.ndarray:
         """(4,) wheel angular velocities in rad/s, FL, FR, RL, RR; + rolls forward."""
         return self.data.qvel[self._wheel_dofs].copy()
+
+    @property
+    def wheel_angles_rad(self) -> np.ndarray:
+        """(4,) accumulated wheel rotation angles in rad since ``reset``'s start, FL, FR, RL,
+        RR; + rolls forward (what a wheel encoder counts)."""
+        return self.data.qpos[self._wheel_qpos].copy()
 
     @property
     def wheel_torques_nm(self) -> np.ndarray:

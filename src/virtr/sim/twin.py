@@ -29,6 +29,12 @@ from virtr.core import path as P
 from virtr.core import se3
 from virtr.core.errors import InputError, SimulationError
 from virtr.core.types import Scan
+from virtr.sensors.wheel_odometry import (
+    WheelOdometryConfig,
+    WheelOdometryModel,
+    WheelOdometrySample,
+    ground_label_grid,
+)
 from virtr.world.model import World
 
 
@@ -67,6 +73,9 @@ class TwinRobot:
         seed: seed of the physics and of the sensor noise.
         lidar_process: cast the sweeps in a child process (:class:`LidarWorker`); the scans are
             the same as in-process ones. Call :meth:`close` (or use ``with``) when done.
+        wheel_odometry: the base's wheel odometry (:mod:`virtr.sensors.wheel_odometry`), or
+            None for none; its samples come from :meth:`wheel_odometry_samples`. It does not
+            change the physics or the scans.
     """
 
     def __init__(
@@ -76,6 +85,7 @@ class TwinRobot:
         lidar_every: int = 1,
         seed: int = 0,
         lidar_process: bool = False,
+        wheel_odometry: WheelOdometryConfig | None = None,
     ) -> None:
         from virtr.sensors.lidar import LidarModel, column_time_offsets_s
         from virtr.sensors.lidar_config import lidar_preset as preset
@@ -104,6 +114,16 @@ class TwinRobot:
         self._T: list[np.ndarray] = []
         self._t0 = 0.0
         self._next_sweep = 0.0
+        self.wheel_odometry_config = wheel_odometry
+        """The wheel odometry's configuration (None: no wheel odometry)."""
+        self._wheel: WheelOdometryModel | None = None
+        self._wheel_seed = seed
+        self._wheel_samples: list[WheelOdometrySample] = []
+        self._next_wheel_ns = 0
+        self._labels = None
+        if wheel_odometry is not None:
+            hf = world.heightfield
+            self._labels = ground_label_grid(world.mesh, hf.origin_xy_m, hf.resolution_m, hf.shape)
 
     # -- state --------------------------------------------------------------------------------
 
@@ -113,6 +133,26 @@ class TwinRobot:
         self._t0 = self.sim.time_s
         self._t, self._T = [self._t0], [self.sim.T_map_base]
         self._next_sweep = self._t0
+        if self.wheel_odometry_config is not None:
+            self._wheel = WheelOdometryModel(self.wheel_odometry_config, self._wheel_seed)
+            self._wheel_samples = []
+            self._next_wheel_ns = 0
+            self._sample_wheels(0)
+
+    def _sample_wheels(self, stamp_ns: int) -> None:
+        """One wheel-odometry sample at ``stamp_ns`` (now), with the surfaces under the wheels."""
+        T = self.sim.T_map_base
+        wheels_xy = (T[:3, :3] @ self.sim.params.wheel_positions_base_m.T).T[:, :2] + T[:2, 3]
+        cfg = self.wheel_odometry_config
+        surfaces = tuple(self._labels.surface_at(wheels_xy, cfg.default_surface))
+        sample = self._wheel.update(stamp_ns, self.sim.wheel_angles_rad, surfaces)
+        self._wheel_samples.append(sample)
+        self._next_wheel_ns = sample.stamp_ns + cfg.period_ns
+
+    def wheel_odometry_samples(self) -> list[WheelOdometrySample]:
+        """The wheel-odometry samples since the last call, in time order (empty: none)."""
+        out, self._wheel_samples = self._wheel_samples, []
+        return out
 
     def reset_on_route(self, route_xy_m: np.ndarray) -> None:
         """Reset at the first point of a route (N, 2), heading along its first metres."""
@@ -174,7 +214,18 @@ class TwinRobot:
         """
         if not self._t:
             raise SimulationError("TwinRobot.step before reset(): place the robot first")
-        self.sim.step(v_cmd_mps, omega_cmd_radps, dt_s)
+        if self._wheel is None:
+            self.sim.step(v_cmd_mps, omega_cmd_radps, dt_s)
+        else:  # the same physics steps, split at the wheel-odometry samples
+            step_s = self.sim.config.timestep_s
+            left = int(round(dt_s / step_s))
+            while left > 0:
+                due_s = (self._next_wheel_ns - self.stamp_ns) * 1e-9
+                n = min(left, max(int(np.ceil(due_s / step_s - 1e-6)), 1))
+                self.sim.step(v_cmd_mps, omega_cmd_radps, n * step_s)
+                left -= n
+                if self.stamp_ns >= self._next_wheel_ns - 1000:  # within 1 us: due now
+                    self._sample_wheels(max(self._next_wheel_ns, self.stamp_ns))
         T = self.sim.T_map_base
         if not np.all(np.isfinite(T)):
             raise SimulationError(f"physics diverged at t = {self.time_s:.2f} s")
