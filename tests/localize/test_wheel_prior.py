@@ -7,6 +7,7 @@ from virtr.core import se3
 from virtr.core.errors import InputError
 from virtr.localize.degeneracy import (
     DegeneracyConfig,
+    localize_observed,
     observed_directions,
     project_to_observed,
     register_observed,
@@ -129,3 +130,21 @@ def test_health_has_a_separate_dead_reckoning_limit_with_wheel_odometry():
     assert lidar_only.update(20.0, 15.0, accepted=False).state == "lost"
     assert wheel.update(20.0, 15.0, accepted=False).state == "dead_reckoning"
     assert wheel.update(cfg.max_dead_reckoning_wheel_s + 1, 15.0, False).state == "lost"
+
+
+def test_localize_observed_is_a_partial_correction_on_flat_ground():
+    rng = np.random.default_rng(2)
+    g = rng.uniform(-20, 20, (8000, 2))
+    submap = np.c_[g, rng.normal(0, 0.01, len(g))]
+    scan = submap[rng.choice(len(submap), 3000, replace=False)]
+    health = HealthMonitor(HealthConfig())
+    prior = se3.pose_from_xyz_yaw(0.3, 0.2, 0.12, 0.02)  # wrong in z by 12 cm
+    loc = localize_observed(scan, make_target(submap), prior, health)
+    assert loc.reason is None and not loc.full
+    assert loc.registration.num_observed == 3
+    assert abs(loc.T_target_source[2, 3]) < 0.01
+    assert np.allclose(loc.T_target_source[:2, 3], prior[:2, 3], atol=0.01)
+    # the usual check refuses the same registration as degenerate
+    res = loc.registration.result
+    why = health.reason_rejected(res.matched_ratio, res.hessian_eigenvalues[0], True, 0.1, 0.1)
+    assert why is not None and "degenerate" in why

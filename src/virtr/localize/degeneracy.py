@@ -33,7 +33,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from virtr.core.errors import ConfigError
-from virtr.core.se3 import exp, inverse, log
+from virtr.core.se3 import exp, inverse, log, relative, rotation_angle
+from virtr.localize.health import HealthMonitor
 from virtr.localize.registration import RegistrationConfig, RegistrationResult, register
 
 
@@ -172,3 +173,63 @@ def register_observed(
         iterations=iterations,
     )
     return ObservedRegistration(out, int(basis.shape[1]), lam, basis)
+
+
+@dataclass(frozen=True)
+class ObservedLocalization:
+    """A localization against a submap that corrected only what the scan observes.
+
+    Attributes:
+        T_target_source: (4, 4) the prior corrected along the observed directions (use it
+            when ``reason`` is None, also when not ``full``).
+        registration: the :class:`ObservedRegistration`.
+        full: all six directions observed: a localization in the usual sense, which ends dead
+            reckoning; otherwise a partial correction (e.g. z, roll, pitch on a flat field)
+            while x, y, yaw stay dead-reckoned.
+        reason: why the correction must not be used at all (health checks), or None.
+    """
+
+    T_target_source: np.ndarray
+    registration: ObservedRegistration
+    full: bool
+    reason: str | None
+
+
+def localize_observed(
+    source: object,
+    target: object,
+    T_prior: np.ndarray,
+    health: HealthMonitor,
+    config: RegistrationConfig | None = None,
+    degeneracy: DegeneracyConfig | None = None,
+    initializing: bool = False,
+) -> ObservedLocalization:
+    """Register a scan to a submap from a prior, correcting only its observed directions.
+
+    The localization chain's degeneracy-aware step (with wheel odometry as the prior): it
+    runs :func:`register_observed` and the health checks except the conditioning one (the
+    unobserved directions were not moved, so a degenerate scene is no reason to refuse the
+    rest). Frames as in :func:`register_observed` (e.g. submap vertex <- base_link).
+
+    Args:
+        source: the scan's preprocessed cloud (base_link).
+        target: the submap's registration target.
+        T_prior: (4, 4) the prior pose of the scan in the submap's frame.
+        health: the chain's :class:`HealthMonitor` (its thresholds decide).
+        initializing: no localization was accepted yet (larger corrections allowed).
+    """
+    obs = register_observed(source, target, T_prior, config, degeneracy)
+    res = obs.result
+    change = relative(T_prior, res.T_target_source)
+    why = health.reason_rejected(
+        float(res.matched_ratio),
+        float(res.hessian_eigenvalues[0]),
+        bool(res.converged),
+        float(np.linalg.norm(change[:3, 3])),
+        float(np.degrees(rotation_angle(change[:3, :3]))),
+        initializing=initializing,
+        check_conditioning=False,
+    )
+    if why is None and obs.num_observed == 0:
+        why = "no pose direction observed"
+    return ObservedLocalization(res.T_target_source, obs, obs.num_observed == 6, why)

@@ -119,11 +119,14 @@ class HealthMonitor:
         translation_change_m: float,
         rotation_change_deg: float,
         initializing: bool = False,
+        check_conditioning: bool = True,
     ) -> str | None:
         """Why a registration must not be accepted, or None when it may.
 
         ``initializing``: no localization was accepted yet, so the prior is only the start
-        hint and larger corrections are allowed.
+        hint and larger corrections are allowed. ``check_conditioning=False`` skips the
+        degenerate-scene test, for a registration that corrected only its observed directions
+        (:func:`virtr.localize.degeneracy.localize_observed`).
         """
         c = self.config
         max_t = c.initial_translation_change_m if initializing else c.max_translation_change_m
@@ -131,7 +134,7 @@ class HealthMonitor:
         # the scene's causes first: a degenerate or half-matched scan does not converge either
         if not matched_ratio > c.min_matched_ratio:
             return f"matched ratio {matched_ratio:.2f} <= {c.min_matched_ratio:.2f}"
-        if not min_eigenvalue >= c.min_hessian_eigenvalue:
+        if check_conditioning and not min_eigenvalue >= c.min_hessian_eigenvalue:
             return (
                 f"degenerate scene: smallest Hessian eigenvalue {min_eigenvalue:.3g} < "
                 f"{c.min_hessian_eigenvalue:.3g}"
