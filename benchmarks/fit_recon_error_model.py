@@ -1,0 +1,221 @@
+"""Measure a reconstruction's errors against the twin's truth as ``model`` backend parameters.
+
+Issue 12 item 5: the ``model`` backend's error parameters (``ModelBackendConfig``) should come
+from measured reconstructions, not guesses. Given a site with ``SITE/truth`` (world + survey
+cameras) and ``SITE/recon`` (any backend), this script fits, against the true mesh:
+
+1. closest true-surface point ``q``, its triangle normal ``n`` and label for each cloud point
+   ``p`` (Open3D ``RaycastingScene.compute_closest_points``), signed distance
+   ``s = (p - q) . n``;
+2. ``floater_fraction``: share of points farther than ``--floater-m`` (default 0.3 m) from the
+   truth, relative to the rest;
+3. ``scale_error``: least squares of ``s = scale_error * ((q - c) . n) + r`` over the
+   non-floaters, ``c`` the scene centre (the model backend scales about it): walls measure the
+   horizontal scale, roofs and ground the vertical; reported per direction too;
+4. drift: medians of the residual ``r`` in ``--tile-m`` (5 m) xy tiles; the model's drift is
+   a sum of ``drift_num_waves`` = 3 sinusoids of amplitude U(0.5, 1) A / 3 per axis, whose
+   standard deviation is 0.312 A, so ``drift_amplitude_m = std(tile medians) / 0.312``;
+   ``drift_wavelength_m`` from the first zero crossing of the tile field's radial
+   autocorrelation, which for plane waves of random direction is ``J0(2 pi d / lambda)``,
+   zero at ``d = 0.383 lambda`` (a rough figure);
+5. ``noise_sigma_m``: robust standard deviation (1.4826 MAD) of ``r`` minus its tile median,
+   overall and per surface class (truth label);
+6. ``hole_fraction``: share of the truth surface the survey saw (``min_views`` = 2 cameras,
+   ``virtr.reconstruct.surface``) with no cloud point within 0.2 m; ``hole_radius_m``: the
+   area-weighted mean equivalent radius of the connected missing regions (0.5 m xy cells).
+
+It prints the figures and writes them (with the site, backend and the survey's realism) to
+``--out`` JSON, ready to become a named preset that cites this run.
+
+``--validate`` first builds a ``model`` backend reconstruction of the parking world with
+known parameters and checks that the fit recovers them (the fit's own accuracy).
+
+Run: ``python benchmarks/fit_recon_error_model.py --site SITE [--out fit.json]``
+or   ``python benchmarks/fit_recon_error_model.py --validate``
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+DRIFT_STD_PER_AMPLITUDE = 0.312
+"""std of 3 sinusoids of amplitude U(0.5, 1) A / 3 over A: sqrt(3 * (7 / 108) / 2)."""
+
+
+def fit(site: Path, floater_m: float = 0.3, tile_m: float = 5.0, seed: int = 0) -> dict:
+    """The error-model parameters measured on SITE/recon against SITE/truth (see module)."""
+    import open3d as o3d
+    from scipy import ndimage
+    from scipy.spatial import cKDTree
+
+    from virtr.core.labels import SemanticLabel
+    from virtr.reconstruct.products import load_recon
+    from virtr.reconstruct.surface import visible_surface
+    from virtr.world.store import load_world
+
+    world = load_world(site)
+    loaded = load_recon(site, verify=False)
+    p = np.asarray(loaded.recon.points_m, np.float64)
+    rng = np.random.default_rng(seed)
+    if len(p) > 2_000_000:
+        p = p[rng.choice(len(p), 2_000_000, replace=False)]
+    m = world.mesh
+    off = (m.vertices_m.min(axis=0) + m.vertices_m.max(axis=0)) / 2
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor((m.vertices_m - off).astype(np.float32)),
+                        o3d.core.Tensor(np.asarray(m.triangles, np.uint32)))  # fmt: skip
+    ans = scene.compute_closest_points(o3d.core.Tensor((p - off).astype(np.float32)))
+    q = ans["points"].numpy().astype(np.float64) + off
+    tri = ans["primitive_ids"].numpy().astype(np.int64)
+    v = m.vertices_m[m.triangles[tri]]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    labels = m.triangle_labels[tri]
+    d = np.linalg.norm(p - q, axis=1)
+    floater = d > floater_m
+    ok = ~floater
+    s = np.einsum("ij,ij->i", p - q, n)
+    c = np.array([*world.extent_xy_m[:2] / 2 + world.extent_xy_m[2:] / 2, 0.0])
+    c[2] = float(np.median(q[:, 2]))
+    lever = np.einsum("ij,ij->i", q - c, n)
+
+    def scale_fit(mask: np.ndarray) -> float:
+        x, y = lever[mask & ok], s[mask & ok]
+        return (
+            float(np.sum(x * y) / np.sum(x * x))
+            if len(x) > 100 and np.sum(x * x) > 0
+            else float("nan")
+        )
+
+    horiz = np.abs(n[:, 2]) < 0.5
+    scale = scale_fit(np.ones(len(p), bool))
+    r = s - (scale if np.isfinite(scale) else 0.0) * lever
+    # drift: tile medians of the residual
+    ij = np.floor(q[:, :2] / tile_m).astype(np.int64)
+    ij -= ij.min(axis=0)
+    key = ij[:, 0] * 100_000 + ij[:, 1]
+    keys, inv = np.unique(key[ok], return_inverse=True)
+    cnt = np.bincount(inv)
+    by_tile = np.split(r[ok][np.argsort(inv, kind="stable")], np.cumsum(cnt)[:-1])
+    med = np.array([np.median(a) for a in by_tile])
+    good = cnt >= 20
+    tile_xy = np.column_stack([keys // 100_000, keys % 100_000])[good] * tile_m
+    field = med[good] - np.median(med[good])
+    amp = float(np.std(field) / DRIFT_STD_PER_AMPLITUDE)
+    # radial autocorrelation of the tile field
+    tree = cKDTree(tile_xy)
+    lags = np.arange(1, 16) * tile_m
+    ac = []
+    for lag in lags:
+        pairs = tree.query_pairs(lag + tile_m / 2, output_type="ndarray")
+        dist = np.linalg.norm(tile_xy[pairs[:, 0]] - tile_xy[pairs[:, 1]], axis=1)
+        sel = pairs[np.abs(dist - lag) <= tile_m / 2]
+        ac.append(float(np.mean(field[sel[:, 0]] * field[sel[:, 1]]) / np.var(field))
+                  if len(sel) > 10 else np.nan)  # fmt: skip
+    ac = np.array(ac)
+    below = np.where(ac < 0)[0]
+    wavelength = float("nan")
+    if len(below) and below[0] > 0:  # J0(2 pi d / lambda) crosses zero at d = 0.383 lambda
+        k = below[0]
+        zero = lags[k - 1] + tile_m * ac[k - 1] / (ac[k - 1] - ac[k])
+        wavelength = float(zero / 0.383)
+    # noise: residual minus its tile's median
+    resid = r[ok] - med[inv]
+
+    def mad(x: np.ndarray) -> float:
+        return float(1.4826 * np.median(np.abs(x - np.median(x)))) if len(x) else float("nan")
+
+    lab_ok = labels[ok]
+    per_class = {
+        SemanticLabel(int(k)).name.lower(): {"noise_sigma_m": mad(resid[lab_ok == k]),
+                                            "points": int(np.sum(lab_ok == k))}
+        for k in np.unique(lab_ok)
+    }  # fmt: skip
+    # holes: visible truth samples without a cloud point within 0.2 m
+    vis = visible_surface(world, site, 0.25, np.random.default_rng(seed))
+    sp = vis.samples.points_m[vis.visible]
+    dist, _ = cKDTree(p).query(sp, distance_upper_bound=0.2)
+    missing = ~np.isfinite(dist)
+    cell = 0.5
+    gij = np.floor((sp[:, :2] - sp[:, :2].min(axis=0)) / cell).astype(np.int64)
+    grid = np.zeros(gij.max(axis=0) + 1, bool)
+    grid[gij[missing, 0], gij[missing, 1]] = True
+    lab, nlab = ndimage.label(grid)
+    areas = np.bincount(lab.ravel())[1:] * cell * cell
+    radius = float(np.sum(np.sqrt(areas / np.pi) * areas) / np.sum(areas)) if nlab else 0.0
+    summary: dict = {}
+    with contextlib.suppress(OSError, ValueError):
+        summary = json.loads((site / "images" / "survey_summary.json").read_text())
+    return {
+        "site": str(site),
+        "backend": loaded.meta.get("backend"),
+        "survey_realism": summary.get("realism"),
+        "points": int(len(p)),
+        "floater_fraction": float(floater.sum() / max(ok.sum(), 1)),
+        "scale_error": scale,
+        "scale_error_horizontal": scale_fit(horiz),
+        "scale_error_vertical": scale_fit(~horiz),
+        "drift_amplitude_m": amp,
+        "drift_wavelength_m": wavelength,
+        "drift_autocorrelation": {
+            f"{lag:.0f} m": round(float(a), 3) for lag, a in zip(lags, ac, strict=True)
+        },
+        "noise_sigma_m": mad(resid),
+        "noise_by_class": per_class,
+        "hole_fraction": float(missing.mean()),
+        "hole_radius_m": radius,
+        "accuracy_median_m": float(np.median(d)),
+        "accuracy_p90_m": float(np.percentile(d, 90)),
+    }
+
+
+def validate(tmp: Path) -> None:
+    """Fit a model-backend reconstruction made with known parameters; print set vs found."""
+    from virtr.reconstruct.model_backend import ModelBackendConfig, run_model_backend
+    from virtr.world.presets import build_world
+    from virtr.world.store import save_world
+
+    site = tmp / "model_site"
+    save_world(build_world("parking", 0), site)
+    cfg = ModelBackendConfig(noise_sigma_m=0.03, drift_amplitude_m=0.10, drift_wavelength_m=50.0,
+                             scale_error=0.004, hole_fraction=0.05, hole_radius_m=1.5,
+                             floater_fraction=0.01, point_spacing_m=0.15)  # fmt: skip
+    t0 = time.perf_counter()
+    run_model_backend(site, cfg, seed=3)
+    t1 = time.perf_counter()
+    got = fit(site)
+    print(f"validation (model backend {t1 - t0:.0f} s, fit {time.perf_counter() - t1:.0f} s):")
+    for k in ("noise_sigma_m", "drift_amplitude_m", "drift_wavelength_m", "scale_error",
+              "hole_fraction", "hole_radius_m", "floater_fraction"):  # fmt: skip
+        print(f"  {k}: set {getattr(cfg, k)}, found {got[k]:.4g}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--site", type=Path, default=None)
+    ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
+    ap.add_argument("--floater-m", type=float, default=0.3)
+    ap.add_argument("--tile-m", type=float, default=5.0)
+    ap.add_argument("--validate", action="store_true")
+    args = ap.parse_args()
+    if args.validate:
+        with tempfile.TemporaryDirectory() as tmp:
+            validate(Path(tmp))
+    if args.site is not None:
+        t0 = time.perf_counter()
+        got = fit(args.site, args.floater_m, args.tile_m)
+        print(json.dumps(got, indent=1, default=float))
+        print(f"fit {time.perf_counter() - t0:.0f} s")
+        if args.out:
+            args.out.write_text(json.dumps(got, indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()
