@@ -14,10 +14,12 @@ labels (:func:`ground_label_grid`), else a configured default.
 
 Per sample (``rate_hz``), in order:
 
-1. encoder angles: quantised wheel angles of the four wheels, side means (left, right);
+1. encoder angles: the four wheel angles with white read-out noise (timing jitter; it does
+   not accumulate: the counts themselves are exact), quantised; their increments since the
+   previous sample, side means (left, right);
 2. slip: the increment's common part grows by the longitudinal slip, its differential part
-   also by the turn slip, of the surface under that side's wheels;
-3. noise: white noise on each side's increment (angle random walk);
+   also by the turn slip, of the surface under the wheels relative to the calibration
+   surface's (``calibration_surface``);
 4. the base's odometry: ``v = r (dl + dr) / 2 / dt``, ``w = r (dr - dl) / B / dt + bias``;
    the planar pose is integrated at the midpoint heading.
 
@@ -79,23 +81,29 @@ class WheelOdometryConfig:
     encoder_counts_per_rev: int = 4096
     """Encoder counts per wheel revolution (quantisation of the angles; an assumed value)."""
     encoder_noise_rad: float = 0.002
-    """Standard deviation of white noise on each side's angle increment per sample, rad
-    (0.6 mm of travel: timing jitter and backlash; an assumed value)."""
+    """Standard deviation of white read-out noise on each wheel angle, rad (0.6 mm of
+    travel: sampling-time jitter and backlash; an assumed value). It makes the twist noisy but
+    does not accumulate in the pose (encoder counts are not lost)."""
     yaw_rate_bias_radps: float = 2e-4
     """Constant bias of the odometry's yaw rate while the robot moves, rad/s: a 0.04 %
     left/right rolling-radius difference (tyre pressure, wear) at 1 m/s over a 1.88 m
     effective track gives 2e-4 rad/s (0.7 deg per minute)."""
     longitudinal_slip: tuple[float, float, float] = (0.0, 0.01, 0.04)
-    """Longitudinal slip per surface (``SURFACES`` order: paved, ground, snow), relative to the
-    calibration surface: the wheels turn this fraction more than the distance travelled
-    (tyres at a light tractive load slip ~1-3 % on turf or firm soil and several % on snow,
-    vs < 1 % on asphalt; Wong, Theory of Ground Vehicles, ch. 1-2)."""
+    """Longitudinal slip per surface (``SURFACES`` order: paved, ground, snow), beyond the
+    physics' own (its rigid tyres hardly slip in line): the wheels turn this fraction more
+    than the distance travelled (tyres at a light tractive load slip ~1-3 % on turf or firm
+    soil and several % on snow, vs < 1 % on asphalt; Wong, Theory of Ground Vehicles,
+    ch. 1-2)."""
     turn_slip: tuple[float, float, float] = (0.0, 0.03, 0.06)
     """Extra turn slip per surface (``SURFACES`` order): the wheel speed difference of a turn
-    grows by this fraction over the calibration surface's (a larger effective track: an
-    assumed value, of the size of the ICR changes between surfaces in skid-steer studies)."""
+    grows by this fraction over the physics' own (a larger effective track: an assumed value,
+    of the size of the ICR changes between surfaces in skid-steer studies)."""
     default_surface: str = "ground"
     """Surface assumed where the world has no ground label (or none is given)."""
+    calibration_surface: str = "paved"
+    """Surface on which the base's wheel radius and effective track were calibrated (its
+    slip is then built into them): ``paved`` (the factory's / lab's floor), or e.g.
+    ``ground`` when the operator calibrated on the site's grass."""
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "wheel_radius_m", "effective_track_m"):
@@ -113,8 +121,8 @@ class WheelOdometryConfig:
                     f"WheelOdometryConfig.{name} needs one value in (-0.5, 1) per surface "
                     f"{SURFACES}, got {v}"
                 )
-        if self.default_surface not in SURFACES:
-            raise ConfigError(f"default_surface must be one of {SURFACES}")
+        if self.default_surface not in SURFACES or self.calibration_surface not in SURFACES:
+            raise ConfigError(f"default_surface and calibration_surface must be in {SURFACES}")
 
     @property
     def period_ns(self) -> int:
@@ -208,9 +216,14 @@ class WheelOdometryModel:
         self._stamp: int | None = None
         self._x = self._y = self._yaw = 0.0
 
-    def _quantise(self, angles_rad: np.ndarray) -> np.ndarray:
-        q = 2.0 * math.pi / self.config.encoder_counts_per_rev
-        return np.floor(np.asarray(angles_rad, dtype=np.float64) / q) * q
+    def _read(self, angles_rad: np.ndarray) -> np.ndarray:
+        """Encoder reading: angles (4,) with read-out noise, quantised to counts, rad."""
+        cfg = self.config
+        a = np.asarray(angles_rad, dtype=np.float64)
+        if cfg.encoder_noise_rad > 0:
+            a = a + self._rng.normal(0.0, cfg.encoder_noise_rad, a.shape)
+        q = 2.0 * math.pi / cfg.encoder_counts_per_rev
+        return np.floor(a / q) * q
 
     def update(
         self,
@@ -238,7 +251,7 @@ class WheelOdometryModel:
         if not under or any(u not in SURFACES for u in under):
             raise InputError(f"surfaces must be among {SURFACES}, got {under}")
         stamp = int(stamp_ns)
-        enc = self._quantise(a)
+        enc = self._read(a)
         v = w = 0.0
         if self._angles is not None:
             if stamp <= self._stamp:
@@ -247,12 +260,13 @@ class WheelOdometryModel:
             d = enc - self._angles
             dl, dr = 0.5 * (d[0] + d[2]), 0.5 * (d[1] + d[3])
             idx = [SURFACES.index(u) for u in under]
+            cal = SURFACES.index(cfg.calibration_surface)
             long_ = float(np.mean([cfg.longitudinal_slip[i] for i in idx]))
+            long_ = (1 + long_) / (1 + cfg.longitudinal_slip[cal]) - 1
             turn = float(np.mean([cfg.turn_slip[i] for i in idx]))
+            turn = (1 + turn) / (1 + cfg.turn_slip[cal]) - 1
             mean, diff = 0.5 * (dl + dr) * (1 + long_), (dr - dl) * (1 + long_) * (1 + turn)
             dl, dr = mean - 0.5 * diff, mean + 0.5 * diff
-            if cfg.encoder_noise_rad > 0:
-                dl, dr = np.array([dl, dr]) + self._rng.normal(0.0, cfg.encoder_noise_rad, 2)
             r, B = cfg.wheel_radius_m, cfg.effective_track_m
             ds, dyaw = r * 0.5 * (dl + dr), r * (dr - dl) / B
             moving = abs(ds) > 1e-6
