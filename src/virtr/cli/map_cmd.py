@@ -42,6 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--allow-empty", action="store_true", help="keep empty submaps instead of failing"
     )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="build the map even if the reconstruction failed its self-check",
+    )
     p.set_defaults(func=run_map)
 
     r = sub.add_parser("route", help="list, show, delete or export a site's routes")
@@ -72,9 +77,12 @@ def run_map(args: argparse.Namespace) -> int:
     """Teach path + recon cloud -> graph.sqlite + summary.json."""
     from virtr.graph import AssociationConfig
     from virtr.graph.routes import route_graph_path
+    from virtr.reconstruct.selfcheck import require_trusted
     from virtr.teach.route_map import build_route_map
 
     site: Path = args.site
+    for w in require_trusted(site, force=args.force):
+        print(f"warning: {w}")
     cfg = AssociationConfig(
         vertex_spacing_m=args.vertex_spacing,
         vertex_angle_deg=args.vertex_angle,

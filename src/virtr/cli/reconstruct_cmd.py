@@ -59,6 +59,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "twin's rendered ones, whose EXIF intrinsics are exact)",
     )
     s.add_argument(
+        "--camera",
+        type=Path,
+        default=None,
+        help="calibrated camera for all photos (OpenCV YAML/JSON or COLMAP cameras.txt); "
+        "its intrinsics are held",
+    )
+    s.add_argument(
+        "--focal-policy",
+        choices=["auto", "hold", "refine"],
+        default="auto",
+        help="auto: hold the focal length at its EXIF/camera prior while mapping and free it "
+        "at the end only if oblique views decouple it from the flying height",
+    )
+    s.add_argument(
         "--reuse-sfm",
         action="store_true",
         help="mvs/nerfstudio: use the existing SITE/sfm instead of running SfM again; sfm "
@@ -216,6 +230,8 @@ def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
         refine_intrinsics={"auto": None, "yes": True, "no": False}[args.refine_intrinsics],
         reference_cloud=str(args.reference_cloud) if args.reference_cloud else None,
         gcp_file=str(args.gcp) if args.gcp else None,
+        camera_file=str(args.camera) if args.camera else None,
+        focal_policy=args.focal_policy,
         gcp_checkpoints=tuple(n.strip() for n in args.gcp_checkpoints.split(",") if n.strip()),
         gcp_heights=args.gcp_heights,
     )

@@ -88,7 +88,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--force",
         action="store_true",
-        help="save even if the traversability check fails (problems become warnings)",
+        help="save even if the traversability check fails, or the reconstruction failed its "
+        "self-check (problems become warnings)",
     )
     p.set_defaults(func=run_teach, _teach_parser=p)
     from virtr.cli import teach_drive_cmd
@@ -114,6 +115,10 @@ def run_teach(args: argparse.Namespace) -> int:
     )
     if args.lidar:
         return _run_lidar_teach(args, cfg)
+    from virtr.reconstruct.selfcheck import require_trusted
+
+    for w in require_trusted(args.site, force=args.force):
+        print(f"warning: {w}")
     result = teach_route(
         args.site,
         args.route,

@@ -1,9 +1,16 @@
-"""EXIF of aerial photographs: GPS position and focal length, read and written.
+"""EXIF of aerial photographs: GPS position and focal length, read and written; DJI XMP tags.
 
 Reading and writing use Pillow (reading works on real camera JPEGs and other formats Pillow
 reads). The writer sets the tags SfM tools (COLMAP, OpenSfM, ODM) look for: GPS latitude /
 longitude / altitude with their reference tags, FocalLength, FocalLengthIn35mmFilm,
 FocalPlaneX/YResolution, image size, DateTimeOriginal (+ sub-seconds), Make and Model.
+
+The focal length in pixels comes from FocalLength with FocalPlaneXResolution, else with the
+sensor width of the camera (Make / Model) in the small database shipped in
+``virtr/io/data/sensor_widths.csv`` (a subset of openMVG's, MPL-2.0, credited there), else
+from FocalLengthIn35mmFilm. DJI drones add an XMP packet (``drone-dji:`` attributes:
+AbsoluteAltitude, RelativeAltitude, gimbal and flight yaw / pitch / roll in degrees), read by
+:func:`read_dji_xmp`.
 
 GPS altitude is written as given. virtr passes WGS84 ellipsoidal heights (the site's geo origin
 convention); EXIF nominally means height above sea level, the difference is the geoid
@@ -36,6 +43,7 @@ NOTIONAL_SENSOR_WIDTH_MM = 6.4
 """Sensor width assumed for simulated cameras when converting focal pixels to millimetres."""
 
 _GPS_IFD, _EXIF_IFD = 0x8825, 0x8769
+_GPS_H_ERROR = 0x1F
 _FOCAL_LENGTH, _FOCAL_35MM = 0x920A, 0xA405
 _FP_XRES, _FP_YRES, _FP_UNIT, _EXIF_W, _EXIF_H = 0xA20E, 0xA20F, 0xA210, 0xA002, 0xA003
 _MAKE, _MODEL, _SOFTWARE, _DATETIME = 0x010F, 0x0110, 0x0131, 0x0132
@@ -55,8 +63,13 @@ class FocalInfo:
         focal_length_35mm: EXIF FocalLengthIn35mmFilm, mm, or None.
         focal_px: focal length in pixels of the actual image, or None: from FocalLength and
             FocalPlaneXResolution (rescaled when ExifImageWidth differs from the actual width,
-            as for resized photos), else from the 35 mm equivalent as
-            ``f35 / 36 * max(width, height)``.
+            as for resized photos), else from FocalLength and the sensor database's width,
+            else from the 35 mm equivalent as ``f35 / 36 * max(width, height)``.
+        source: where focal_px came from: "focal_plane_resolution", "sensor_database",
+            "35mm_equivalent" or "none".
+        make: EXIF Make ("" when absent).
+        model: EXIF Model ("" when absent).
+        sensor_width_mm: the database's sensor width of make / model, or None.
     """
 
     width_px: int
@@ -64,6 +77,10 @@ class FocalInfo:
     focal_length_mm: float | None
     focal_length_35mm: float | None
     focal_px: float | None
+    source: str = "none"
+    make: str = ""
+    model: str = ""
+    sensor_width_mm: float | None = None
 
 
 def _open_exif(path: str | os.PathLike[str]):
@@ -141,6 +158,24 @@ def read_gps(path: str | os.PathLike[str]) -> tuple[float, float, float | None] 
     return lat, lon, (alt if alt is None or math.isfinite(alt) else None)
 
 
+def read_gps_accuracy(path: str | os.PathLike[str]) -> float | None:
+    """EXIF ``GPSHPositioningError`` (GPS IFD tag 31): horizontal position error, metres, or
+    None when the photo does not state it.
+
+    Raises:
+        DataError: the file is missing, not an image or corrupt.
+    """
+    _, exif = _open_exif(path)
+    gps = exif.get_ifd(_GPS_IFD)
+    if _GPS_H_ERROR not in gps:
+        return None
+    try:
+        v = _f(gps[_GPS_H_ERROR])
+    except (TypeError, ValueError, ZeroDivisionError):
+        return None
+    return v if math.isfinite(v) and v > 0 else None
+
+
 def read_focal(path: str | os.PathLike[str]) -> FocalInfo:
     """Focal length facts of a photo (see :class:`FocalInfo`).
 
@@ -159,13 +194,93 @@ def read_focal(path: str | os.PathLike[str]) -> FocalInfo:
 
     f_mm, f35, res = num(_FOCAL_LENGTH), num(_FOCAL_35MM), num(_FP_XRES)
     unit = _UNIT_MM.get(int(ex.get(_FP_UNIT, 2)) if str(ex.get(_FP_UNIT, 2)).isdigit() else 2)
-    f_px = None
+    make, model = (str(exif.get(t, "")).strip("\x00 ") for t in (_MAKE, _MODEL))
+    sensor = sensor_width_mm(make, model)
+    f_px, source = None, "none"
     if f_mm is not None and res is not None and unit is not None:
         exif_w = num(_EXIF_W)
-        f_px = f_mm * res / unit * (w / exif_w if exif_w else 1.0)
+        f_px, source = f_mm * res / unit * (w / exif_w if exif_w else 1.0), "focal_plane_resolution"
+    elif f_mm is not None and sensor is not None:
+        f_px, source = f_mm / sensor * max(w, h), "sensor_database"
     elif f35 is not None:
-        f_px = f35 / 36.0 * max(w, h)
-    return FocalInfo(int(w), int(h), f_mm, f35, f_px)
+        f_px, source = f35 / 36.0 * max(w, h), "35mm_equivalent"
+    return FocalInfo(int(w), int(h), f_mm, f35, f_px, source, make, model, sensor)
+
+
+def _sensor_table() -> dict[tuple[str, str], float]:
+    from importlib.resources import files
+
+    table = {}
+    text = files("virtr.io").joinpath("data/sensor_widths.csv").read_text(encoding="utf-8")
+    for line in text.splitlines():
+        if line.strip() and not line.startswith("#"):
+            make, model, width, _ = (v.strip() for v in line.split(","))
+            table[(make.lower(), model.lower())] = float(width)
+    return table
+
+
+_SENSORS: dict[tuple[str, str], float] = {}
+
+
+def sensor_width_mm(make: str, model: str) -> float | None:
+    """Sensor width, mm, of a camera by EXIF Make and Model (case-insensitive; the model may
+    or may not repeat the make), from ``virtr/io/data/sensor_widths.csv``; None if unknown."""
+    if not _SENSORS:
+        _SENSORS.update(_sensor_table())
+    mk, md = make.strip().lower(), model.strip().lower()
+    for key in ((mk, md), (mk, f"{mk} {md}"), (mk, md.removeprefix(mk).strip())):
+        if key in _SENSORS:
+            return _SENSORS[key]
+    return None
+
+
+DJI_XMP_TAGS = (
+    "AbsoluteAltitude",
+    "RelativeAltitude",
+    "GimbalRollDegree",
+    "GimbalYawDegree",
+    "GimbalPitchDegree",
+    "FlightRollDegree",
+    "FlightYawDegree",
+    "FlightPitchDegree",
+)
+"""The DJI XMP tags :func:`read_dji_xmp` returns (metres; degrees, yaw clockwise from north,
+gimbal pitch -90 = nadir)."""
+
+
+def read_dji_xmp(path: str | os.PathLike[str]) -> dict[str, float]:
+    """The DJI ``drone-dji:`` XMP tags of a photo (see DJI_XMP_TAGS), by tag name.
+
+    Reads the XMP packet in the file's first 512 KiB (attribute or element form); tags that
+    are absent or not numbers are left out, so a photo without DJI XMP gives {}.
+
+    Raises:
+        DataError: the file is missing or unreadable.
+    """
+    import re
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(512 * 1024)
+    except OSError as e:
+        raise DataError(f"cannot read {path} ({e}); check the images folder") from e
+    start, end = head.find(b"<x:xmpmeta"), head.find(b"</x:xmpmeta>")
+    if start < 0 or end < 0:
+        return {}
+    xmp = head[start:end].decode("utf-8", "replace")
+    out = {}
+    for tag in DJI_XMP_TAGS:
+        m = re.search(rf'drone-dji:{tag}\s*=\s*"([^"]*)"', xmp) or re.search(
+            rf"<drone-dji:{tag}>([^<]*)</drone-dji:{tag}>", xmp
+        )
+        if m:
+            try:
+                v = float(m.group(1))
+            except ValueError:
+                continue
+            if math.isfinite(v):
+                out[tag] = v
+    return out
 
 
 def _rational(x: float, den: int):
@@ -197,6 +312,7 @@ def write_jpeg(
     quality: int = 90,
     sensor_width_mm: float = NOTIONAL_SENSOR_WIDTH_MM,
     xmp: bytes | None = None,
+    gps_h_error_m: float | None = None,
 ) -> Path:
     """Write an RGB image as a JPEG with EXIF, atomically.
 
@@ -212,6 +328,8 @@ def write_jpeg(
         make: EXIF Make.
         model: EXIF Model.
         quality: JPEG quality (1..95).
+        sensor_width_mm: width of the notional sensor behind ``focal_px``, millimetres.
+        gps_h_error_m: GPSHPositioningError, metres (with ``gps``), or None to omit it.
         xmp: an XMP packet (UTF-8 bytes, e.g. DJI ``drone-dji`` tags) for the APP1 XMP
             segment, or None for none.
 
@@ -251,6 +369,8 @@ def write_jpeg(
         g[3], g[4] = ("E" if lon >= 0 else "W"), _to_dms(lon)
         g[5], g[6] = (b"\x00" if alt >= 0 else b"\x01"), _rational(alt, 1000)
         g[18] = "WGS-84"  # GPSMapDatum
+        if gps_h_error_m is not None:
+            g[_GPS_H_ERROR] = _rational(gps_h_error_m, 1000)
     with atomic_path(path) as tmp:
         extra = {"xmp": bytes(xmp)} if xmp else {}
         Image.fromarray(img, "RGB").save(tmp, "JPEG", quality=int(quality), exif=exif, **extra)

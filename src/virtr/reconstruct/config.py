@@ -52,6 +52,23 @@ class SfmConfig:
     """Seed each camera's focal length from EXIF (rescaled to the photo's actual size, for
     resized photos) instead of COLMAP's guess; falls back to COLMAP when EXIF lacks it."""
 
+    camera_file: str | None = None
+    """Optional calibrated camera (OpenCV YAML / JSON or COLMAP cameras.txt, see
+    :mod:`virtr.io.camera_calib`) for every photo: its model and parameters are used and held
+    (unless ``refine_intrinsics`` is True)."""
+
+    focal_policy: str = "auto"
+    """How bundle adjustment treats the focal length when intrinsics are refined: "auto"
+    holds it at its prior while mapping and frees it in a final bundle adjustment only when
+    oblique views decouple it from the flying height (see ``oblique_*``); "hold" always holds
+    it; "refine" refines it throughout (COLMAP's default; on flat nadir surveys it drifts)."""
+
+    oblique_angle_deg: float = 20.0
+    """A photo is oblique when its optical axis is this many degrees off the ground normal."""
+
+    oblique_min_share: float = 0.2
+    """Share of oblique photos above which "auto" frees the focal length at the end."""
+
     camera_model: str = "SIMPLE_RADIAL"
     """COLMAP camera model; one camera per distinct (size, EXIF) group of photos."""
 
@@ -109,6 +126,19 @@ class SfmConfig:
     """Optional PLY of the site in map-frame metres; when the photos lack GPS the model is
     aligned to it by Sim(3) (FPFH + RANSAC, then ICP with scale). None: no fallback."""
 
+    gps_priors: bool = True
+    """Use the photos' EXIF GPS as weighted position priors in the incremental mapper's
+    bundle adjustment (COLMAP pose priors in the site frame, Cauchy loss), not only in the
+    Sim(3) afterwards (see :mod:`virtr.reconstruct.priors`). Needs ``min_gps_images`` photos
+    with a full fix (latitude, longitude, altitude); the global mapper ignores priors."""
+
+    gps_prior_sigma_m: float = 3.0
+    """Horizontal sigma, metres, of a GPS position prior when the photo's EXIF has no
+    GPSHPositioningError (consumer drone GNSS: 1-5 m)."""
+
+    gps_prior_vertical_factor: float = 2.0
+    """Vertical sigma of a GPS prior as a multiple of its horizontal sigma."""
+
     gcp_file: str | None = None
     """Optional OpenDroneMap ``gcp_list.txt`` of ground control points marked in the photos.
     When given, the model is georegistered by them (instead of by EXIF GPS): each point is
@@ -158,8 +188,14 @@ class SfmConfig:
             raise ConfigError("max_num_features must be >= 64")
         if self.min_model_images < 2 or self.min_gps_images < 3:
             raise ConfigError("min_model_images must be >= 2 and min_gps_images >= 3")
+        if self.focal_policy not in ("auto", "hold", "refine"):
+            raise ConfigError(f"focal_policy must be auto, hold or refine: {self.focal_policy!r}")
+        if not (0 < self.oblique_angle_deg < 90 and 0 < self.oblique_min_share <= 1):
+            raise ConfigError("need 0 < oblique_angle_deg < 90 and 0 < oblique_min_share <= 1")
         if self.gcp_file is not None or self.gcp_checkpoints:
             self.gcp_options()  # validates the gcp_* fields
+        if not (self.gps_prior_sigma_m > 0 and self.gps_prior_vertical_factor > 0):
+            raise ConfigError("gps_prior_sigma_m and gps_prior_vertical_factor must be > 0")
         if not self.gps_inlier_threshold_m > 0 or self.num_threads < 1:
             raise ConfigError("gps_inlier_threshold_m must be > 0 m and num_threads >= 1")
 

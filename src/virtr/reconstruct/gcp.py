@@ -256,8 +256,11 @@ def _place(rec, gcp: GroundControlPoint, opts: GcpOptions, thr: float):
         keep = np.delete(keep, worst)
 
 
-def _up_direction(rec, thr: float, seed: int) -> np.ndarray:
-    """The model's up: normal of its dominant ground plane, towards the cameras."""
+def model_up(rec, seed: int = 0, thr: float | None = None) -> np.ndarray:
+    """(3,) the model frame's up: unit normal of its dominant ground plane (RANSAC over the
+    model points, inlier distance ``thr``, default 1 % of the camera-to-scene distance),
+    pointing towards the cameras."""
+    thr = _ground_threshold(rec) if thr is None else thr
     xyz = np.array([p.xyz for p in rec.points3D.values()])
     if len(xyz) > 20000:
         xyz = xyz[np.random.default_rng(seed).choice(len(xyz), 20000, replace=False)]
@@ -299,7 +302,7 @@ def georegister_by_gcps(
             f"only {len(ctl)} control points could be placed in the model (need {MIN_CONTROL}; "
             f"{len(chk)} held out as checkpoints): {fates}"
         )
-    up = _up_direction(rec, thr, opts.seed)
+    up = model_up(rec, opts.seed, thr)
     X = np.zeros((len(placed), 3))
     for i in ok:
         X[i] = placed[i][0]

@@ -111,7 +111,9 @@ def regeoregister_sfm(site_dir: str | os.PathLike[str], config) -> SfmResult:
         write_json(tmp / "T_site_sfm.json", _transform_doc(result))
         write_json(tmp / "config.json", {**old_config(sfm), "gcp": config_to_dict(config)})
         write_json(tmp / "report.json", result.to_dict())
-    return result
+    from virtr.reconstruct.sfm import with_selfcheck
+
+    return with_selfcheck(site, result)
 
 
 def old_config(sfm: Path) -> dict:

@@ -43,6 +43,13 @@ class SfmResult:
         stage_s: wall time, seconds, of the stages "extract", "match", "map", "georegister".
         gcp: with ``alignment == "gcp"``, the ground-control report (fit, leave-one-out and
             checkpoint residuals per point, see :class:`virtr.reconstruct.gcp.GcpReport`).
+        intrinsics: the camera priors and the focal-length policy: what was done ("action")
+            and, per camera, the prior and final focal length, pixels (see
+            :func:`virtr.reconstruct.intrinsics.finish_focal_policy`).
+        selfcheck: the self-check without ground truth (``failed`` and the checks, see
+            :mod:`virtr.reconstruct.selfcheck`; also SITE/sfm/selfcheck.json).
+        gps_priors: how GPS entered bundle adjustment: ``{"used": False}`` or the number of
+            images with a position prior and their median horizontal sigma, metres.
     """
 
     sfm_dir: Path
@@ -69,6 +76,9 @@ class SfmResult:
     intrinsics_refined: bool = True
     stage_s: dict[str, float] = dataclasses.field(default_factory=dict)
     gcp: dict | None = None
+    gps_priors: dict | None = None
+    intrinsics: dict | None = None
+    selfcheck: dict | None = None
 
     def to_dict(self) -> dict:
         """A JSON-ready dict (NaN becomes None)."""
@@ -117,6 +127,20 @@ class SfmResult:
                 + "; seconds "
                 + ", ".join(f"{k} {v:.0f}" for k, v in self.stage_s.items())
             )
+        if self.intrinsics:
+            for c in self.intrinsics["cameras"]:
+                ch = c["focal_change_pct"]
+                lines.append(
+                    f"camera {c['camera_id']} ({c['model']}): focal {c['focal_px']:.1f} px, "
+                    f"prior {c['focal_prior_px']:.1f} px from {c['source']}"
+                    + (f" ({ch:+.2f} %)" if ch is not None else "")
+                )
+            lines.append(f"focal length {self.intrinsics['action']}")
+        if self.gps_priors and self.gps_priors.get("used"):
+            lines.append(
+                f"GPS position priors in bundle adjustment: {self.gps_priors['images']} images, "
+                f"sigma {self.gps_priors['sigma_h_m_median']:.1f} m horizontal"
+            )
         if self.alignment == "gps":
             lines.append(
                 f"GPS residual RMS {self.gps_rms_m:.2f} m, median {self.gps_median_m:.2f} m, "
@@ -127,6 +151,13 @@ class SfmResult:
 
             lines.append(f"scale {self.scale:.4g} m/unit; " + gcp_summary(self.gcp))
         lines += [f"warning: {w}" for w in self.warnings]
+        if self.selfcheck is not None:
+            lines.append("self-check: " + ("FAILED" if self.selfcheck["failed"] else "passed"))
+            lines += [
+                f"  [{c['status']}] {c['name']}: {c['message']}"
+                for c in self.selfcheck["checks"]
+                if c["status"] != "skip"
+            ]
         return "\n".join(lines)
 
 
