@@ -145,13 +145,17 @@ def register_observed(
     if cfg.engine != "point_to_plane":
         cfg = replace(cfg, engine="point_to_plane")
     deg = degeneracy or DegeneracyConfig()
+    src = np.asarray(getattr(source, "points_m", source), dtype=np.float64)
+    if len(src) > cfg.max_source_points:  # the subset register() would draw, drawn once
+        pick = np.random.default_rng(cfg.seed).choice(len(src), cfg.max_source_points, False)
+        src = src[np.sort(pick)]
     T = np.asarray(T_prior, dtype=np.float64).copy()
     iterations, small, res = 0, False, None
     for stage in cfg.stages:
         one = replace(cfg, stages=(replace(stage, max_iterations=1),))
         small = False
         for _ in range(stage.max_iterations):
-            res = register(source, target, T, one)
+            res = register(src, target, T, one)
             iterations += 1
             if res.num_matched < 6:
                 small = False
