@@ -16,12 +16,15 @@ sees):
 
 - registered photos / all;
 - focal length found vs the true focal length (%), and vs the nominal EXIF value;
+- the horizontal and vertical scale of the georegistered map as delivered: least-squares
+  ratio of the centred SfM camera centres to the centred true ones (site frame, no fit);
 - a Sim(3) fit of the SfM camera centres onto the true centres (Umeyama, ``virtr.core.sim3``):
   its scale, the RMS residual, and after the fit the horizontal and vertical scale of the
-  camera network (least-squares ratio of centred coordinates);
+  camera network (its shape: anisotropy the fit cannot remove);
 - the ground depth under the nadir cameras: median height of each nadir camera above the
-  sparse points under it (within 2 m in xy), SfM (after the Sim(3) fit) / truth; this is the
-  figure the nadir focal-length failure moves (ground 15 % too deep in the issue);
+  sparse points under it (within 2 m in xy), SfM / truth, in the delivered map and after the
+  Sim(3) fit; this is the figure the nadir focal-length failure moves (ground 15 % too deep
+  in the issue);
 - with ``--mvs``: cloud-to-truth median / p90 and ground completeness along the route;
 - wall time of each stage (the machine was shared when it was measured: say so).
 
@@ -74,25 +77,34 @@ def scale_figures(site: Path) -> dict:
     s, _, _ = decompose_similarity(S)
     al = apply_similarity(S, est)
     res = np.linalg.norm(al - tru, axis=1)
-    ca, ct = al - al.mean(axis=0), tru - tru.mean(axis=0)
-    h_scale = float(np.sum(ca[:, :2] * ct[:, :2]) / np.sum(ct[:, :2] ** 2))
-    v_scale = float(np.sum(ca[:, 2] * ct[:, 2]) / np.sum(ct[:, 2] ** 2))
-    # ground depth under the nadir cameras, from the sparse points (after the fit)
-    pts = np.array([p.xyz for p in rec.points3D.values()])
-    pts = apply_similarity(S, pts) if len(pts) else np.zeros((0, 3))
+    ct = tru - tru.mean(axis=0)
+
+    def axis_scales(pts: np.ndarray) -> tuple[float, float]:
+        c = pts - pts.mean(axis=0)
+        h = float(np.sum(c[:, :2] * ct[:, :2]) / np.sum(ct[:, :2] ** 2))
+        return h, float(np.sum(c[:, 2] * ct[:, 2]) / np.sum(ct[:, 2] ** 2))
+
+    h_scale, v_scale = axis_scales(al)  # the shape, after the Sim(3) fit
+    h_geo, v_geo = axis_scales(est)  # the georegistered map as delivered (site frame)
+    # ground depth under the nadir cameras, from the sparse points: in the delivered map and
+    # after the Sim(3) fit (the fit's scale removed)
     from scipy.spatial import cKDTree
 
-    tree = cKDTree(pts[:, :2]) if len(pts) else None
-    ratios = []
-    for n, c_est in zip(names, al, strict=True):
-        r = rows[n]
-        if r["pass"] != "nadir" or tree is None:
-            continue
-        near = tree.query_ball_point(c_est[:2], 2.0)
-        if len(near) < 5:
-            continue
-        depth_est = c_est[2] - np.median(pts[near, 2])
-        ratios.append(depth_est / r["height_agl_m"])
+    raw = np.array([p.xyz for p in rec.points3D.values()]).reshape(-1, 3)
+
+    def ground_depth(centres: np.ndarray, pts: np.ndarray) -> tuple[float, int]:
+        if len(pts) == 0:
+            return float("nan"), 0
+        tree = cKDTree(pts[:, :2])
+        ratios = []
+        for n, c in zip(names, centres, strict=True):
+            near = tree.query_ball_point(c[:2], 2.0) if rows[n]["pass"] == "nadir" else []
+            if len(near) >= 5:
+                ratios.append((c[2] - np.median(pts[near, 2])) / rows[n]["height_agl_m"])
+        return (float(np.median(ratios)) if ratios else float("nan")), len(ratios)
+
+    depth_fit, n_depth = ground_depth(al, apply_similarity(S, raw) if len(raw) else raw)
+    depth_map, _ = ground_depth(est, raw)
     true_f = float(truth["camera"]["fx"])
     nominal_f = float(truth.get("nominal_camera", truth["camera"])["fx"])
     return {
@@ -105,9 +117,12 @@ def scale_figures(site: Path) -> dict:
         "sim3_rms_m": float(np.sqrt(np.mean(res**2))),
         "horizontal_scale": h_scale,
         "vertical_scale": v_scale,
-        "ground_depth_ratio": float(np.median(ratios)) if ratios else float("nan"),
-        "nadir_cameras_with_ground": len(ratios),
-        "num_points3D": len(pts),
+        "map_horizontal_scale": h_geo,
+        "map_vertical_scale": v_geo,
+        "ground_depth_ratio": depth_fit,
+        "map_ground_depth_ratio": depth_map,
+        "nadir_cameras_with_ground": n_depth,
+        "num_points3D": len(raw),
     }
 
 
@@ -119,6 +134,9 @@ def main() -> None:
     ap.add_argument("--site", type=Path, default=None, help="site folder to write (and keep)")
     ap.add_argument("--reuse", action="store_true", help="skip stages whose outputs exist")
     ap.add_argument("--mvs", action="store_true", help="also run MVS and the cloud accuracy")
+    ap.add_argument("--nadir-only", action="store_true",
+                    help="fly the nadir grid only (the flat nadir survey of the issue's "
+                    "real photos; oblique views decouple focal from height)")  # fmt: skip
     ap.add_argument("--refine", choices=("auto", "yes", "no"), default="auto",
                     help="SfmConfig.refine_intrinsics")  # fmt: skip
     args = ap.parse_args()
@@ -144,7 +162,9 @@ def main() -> None:
     t0 = time.perf_counter()
     if not (args.reuse and (site / "images" / "survey_summary.json").is_file()):
         real = CameraRealism.preset(args.realism, seed=args.seed)
-        res = run_survey(site, SurveyConfig(density=args.density, realism=real), world=world)
+        scfg = SurveyConfig(density=args.density, realism=real, forward=not args.nadir_only,
+                            oblique=not args.nadir_only)  # fmt: skip
+        res = run_survey(site, scfg, world=world)
         f = res.figures
         print(f"survey: {f['num_photos']} photos {f['photos_per_pass']}, "
               f"GPS horizontal error RMS {f['gps_horizontal_error_rms_m']:.2f} m, "
@@ -169,6 +189,10 @@ def main() -> None:
               f"{100 * (f_px / fig['true_focal_px'] - 1):+.2f} % vs truth "
               f"{fig['true_focal_px']:.2f} px, {100 * (f_px / fig['nominal_focal_px'] - 1):+.2f}"
               f" % vs EXIF {fig['nominal_focal_px']:.2f} px; params {params}")  # fmt: skip
+    print(f"georegistered map vs truth (camera centres, centred, no fit): horizontal scale "
+          f"{100 * (fig['map_horizontal_scale'] - 1):+.3f} %, vertical scale "
+          f"{100 * (fig['map_vertical_scale'] - 1):+.3f} %, ground depth under the nadir "
+          f"cameras {100 * (fig['map_ground_depth_ratio'] - 1):+.2f} %")  # fmt: skip
     print(f"registered {fig['registered']}/{fig['total']}; Sim(3) to the true centres: scale "
           f"{fig['sim3_scale']:.5f}, RMS {fig['sim3_rms_m']:.3f} m; after it horizontal scale "
           f"{100 * (fig['horizontal_scale'] - 1):+.3f} %, vertical scale "
@@ -195,8 +219,8 @@ def main() -> None:
     f_err = max(abs(f / fig["true_focal_px"] - 1) * 100 for _, f, _ in fig["cameras"])
     verdict = {
         "focal_pct": f_err <= BAR["focal_pct"],
-        "scale_pct": max(abs(fig["horizontal_scale"] - 1), abs(fig["vertical_scale"] - 1),
-                         abs(fig["ground_depth_ratio"] - 1)) * 100 <= BAR["scale_pct"],
+        "scale_pct": max(abs(fig["map_horizontal_scale"] - 1), abs(fig["map_vertical_scale"] - 1),
+                         abs(fig["map_ground_depth_ratio"] - 1)) * 100 <= BAR["scale_pct"],
         "total_s": total <= BAR["total_s"],
     }  # fmt: skip
     if acc is not None:
