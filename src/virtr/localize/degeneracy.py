@@ -42,11 +42,13 @@ from virtr.localize.registration import RegistrationConfig, RegistrationResult, 
 class DegeneracyConfig:
     """Which pose directions count as observed by a registration."""
 
-    min_eigenvalue: float = 0.005
-    """Smallest eigenvalue of the scaled per-point Hessian (m^-2 per matched point, rotations
-    as arcs at ``rotation_length_m``) of an observed direction: the value of
-    :attr:`HealthConfig.min_hessian_eigenvalue`. On the twin's grassy field x and y give
-    ~4e-5, yaw ~1e-4, z ~0.95, roll and pitch ~0.9."""
+    min_eigenvalue: float = 0.03
+    """Smallest eigenvalue of the scaled per-point Hessian (per matched point, rotations as
+    arcs at ``rotation_length_m``) of an observed direction. Measured in the twin's LiDAR
+    odometry (OS1-128, scan to local map): on the grassy field x, y, yaw give a median
+    4e-5 - 7e-5 but spikes to 0.02-0.12 in a few % of the scans (noisy normals of a young
+    local map), whose corrections then jitter by 1-2 cm per scan; z, roll, pitch 0.95-1.5;
+    in the parking lot the smallest is >= 0.09 (5th percentile 0.095)."""
     rotation_length_m: float = 10.0
     """Lever arm at which a rotation is compared with a translation, metres (the middle of
     the LiDAR's useful ranges)."""

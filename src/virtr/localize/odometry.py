@@ -320,7 +320,9 @@ class LidarOdometry:
         # 6. Update the velocity model (between the middles of the sweeps).
         first_twist = self._t_ns is not None and not self._has_twist
         if self._t_ns is not None:
-            self._twist = log(inverse(self._T) @ T) / ((t_ref - self._t_ns) * 1e-9)
+            step = self._wheel_step(t_ref)  # with wheel odometry: the wheels' own velocity
+            dT = step if step is not None else inverse(self._T) @ T
+            self._twist = log(dT) / ((t_ref - self._t_ns) * 1e-9)
             self._has_twist = True
         self._T, self._t_ns = T.copy(), t_ref  # the pose at the sweep's middle
         if first_twist and time_offset_s is not None and cfg.preprocess.deskew:
