@@ -131,3 +131,13 @@ def test_sample_indices_and_config_checks():
         ForecastConfig(sample_spacing_m=6.0)
     with pytest.raises(ConfigError, match="min_weak_samples"):
         ForecastConfig(min_weak_samples=0)
+
+
+@pytest.mark.parametrize("name", ["localizability", "score"])
+def test_docstring_examples(name):
+    import doctest
+    import importlib
+
+    mod = importlib.import_module(f"virtr.forecast.{name}")
+    res = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert res.failed == 0 and res.attempted > 0

@@ -3,8 +3,11 @@
 A stretch is *weak in the repeat* when it overlaps one of the run's stretches of weak
 localization as the evaluation defines them (:func:`virtr.evaluate.runs.weak_stretches_m`:
 scans driven without an accepted registration, dead reckoning or lost, merged, at least
-0.5 m long). Only the stretches the repeat drove are scored: those it covered for at least
-half their length, and the one it stopped in when its weak localization lies there.
+0.5 m long). A repeat the supervisor stopped while it was not localized (e.g. on the open
+field, within its first metre) also shows the place it stopped at as weak, however short the
+stretch it could drive there: the evaluation reports such a run as not completed. Only the
+stretches the repeat drove are scored: those it covered for at least half their length, and
+the one it stopped in when its weak localization lies there.
 
 Example:
     >>> import numpy as np
@@ -86,8 +89,11 @@ def score_stretches(
     for s in stretches:
         length = s.end_m - s.start_m
         covered = min(s.end_m, reached_m) - s.start_m
-        r_weak = any(a < s.end_m and b > s.start_m and a < reached_m for a, b in weak_iv)
-        if covered < 0.5 * length and not (r_weak and covered > 0):
+        r_weak = any(
+            a < s.end_m and (b > s.start_m or (a == b and a >= s.start_m)) and a <= reached_m
+            for a, b in weak_iv
+        )
+        if covered < 0.5 * length and not (r_weak and covered >= 0):
             continue
         scored += 1
         key = ("h" if s.weak else "m") if r_weak else ("f" if s.weak else "c")
@@ -97,19 +103,34 @@ def score_stretches(
 
 
 def run_weak_stretches(run_dir: str | os.PathLike[str]) -> tuple[list[tuple[float, float]], float]:
-    """The repeat's weak intervals (m, evaluation's definition) and how far it got (m).
+    """The repeat's weak intervals (m, the evaluation's definition, plus where the supervisor
+    stopped it while not localized) and how far along the teach path it got (m).
 
     Raises:
-        DataError: the run folder has no readable log.npz (re-run the repeat).
+        DataError: the run folder has no readable log.npz or summary.json (re-run the repeat).
     """
+    import json
+
     from virtr.evaluate.runs import weak_stretches_m
 
-    log = Path(run_dir) / "log.npz"
+    log, summ = Path(run_dir) / "log.npz", Path(run_dir) / "summary.json"
     try:
         with np.load(log) as z:
             status, arc = z["status"], z["arc_length_m"].astype(np.float64)
+        summary = json.loads(summ.read_text())
     except (OSError, KeyError, ValueError) as exc:
-        raise DataError(f"cannot read {log} ({exc}); re-run `virtr repeat`") from None
+        raise DataError(f"cannot read {log} / {summ} ({exc}); re-run `virtr repeat`") from None
     if len(arc) == 0:
         return [], 0.0
-    return weak_stretches_m(status, arc), float(np.max(arc))
+    weak = weak_stretches_m(status, arc)
+    stopped = not summary.get("completed") and not str(summary.get("stop_reason", "")).startswith(
+        "timeout"
+    )
+    if stopped and status[-1] != 0:  # stopped for want of localization: weak where it stood
+        k = len(status) - 1
+        while k > 0 and status[k - 1] != 0:
+            k -= 1
+        a, b = float(arc[k]), float(arc[-1])
+        if not any(x <= b and y >= a for x, y in weak):
+            weak.append((round(a, 1), round(b, 1)))
+    return weak, float(np.max(arc))

@@ -3,7 +3,9 @@ the pilot, and the fixed-rate physics loop (Starlette + uvicorn).
 
 Routes: ``/`` the page; ``/static/<file>`` only the files shipped in ``virtr/ui/static`` (a
 fixed list: anything else, ``..`` included, is 404); ``/api/site`` (JSON), ``/api/mesh.bin``
-(:func:`virtr.ui.scene.pack_mesh`), ``/api/orthophoto.png``; ``/ws`` the pilot's socket.
+(:func:`virtr.ui.scene.pack_mesh`), ``/api/orthophoto.png``, ``/api/forecast`` (JSON: the weak
+stretches of the site's route forecasts, :func:`virtr.forecast.outputs.site_forecast_overlay`);
+``/ws`` the pilot's socket.
 
 Security: 127.0.0.1 by default (:class:`virtr.ui.config.ServerConfig`); with a token every
 route needs ``?token=`` (or the ``X-Virtr-Token`` header); without one the Host header must be
@@ -131,9 +133,17 @@ class DriveApp:
                 return Response("no orthophoto", 404)
             return Response(self.ortho.png, media_type="image/png")
 
+        async def forecast(request: Any) -> Any:
+            from virtr.forecast.outputs import site_forecast_overlay
+
+            # read on request: a forecast run while the app is up shows at the next load
+            return JSONResponse(await asyncio.to_thread(site_forecast_overlay,
+                                                        self.session.site))  # fmt: skip
+
         routes = [Route("/", guard(index)), Route("/static/{name:path}", guard(static)),
                   Route("/api/site", guard(site)), Route("/api/mesh.bin", guard(mesh)),
                   Route("/api/orthophoto.png", guard(ortho)),
+                  Route("/api/forecast", guard(forecast)),
                   WebSocketRoute("/ws", self._socket)]  # fmt: skip
 
         @contextlib.asynccontextmanager

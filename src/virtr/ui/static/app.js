@@ -158,6 +158,13 @@ function drawMinimap() {
     const [u, v] = toMini(x, y);
     mctx.fillRect(u - 2, v - 2, 4, 4);
   }
+  mctx.strokeStyle = 'rgba(215, 48, 39, 0.85)'; // forecast weak stretches, under the path
+  mctx.lineWidth = 5;
+  for (const w of forecastWeak) {
+    mctx.beginPath();
+    w.xy_m.forEach(([x, y], i) => { const [u, v] = toMini(x, y); if (i) mctx.lineTo(u, v); else mctx.moveTo(u, v); });
+    mctx.stroke();
+  }
   if (path.length > 1) {
     mctx.strokeStyle = '#ff2050';
     mctx.lineWidth = 2;
@@ -181,6 +188,37 @@ function drawMinimap() {
     mctx.lineTo(u + 5 * Math.cos(a - 2.4), v + 5 * Math.sin(a - 2.4));
     mctx.fill();
   }
+}
+
+// ------------------------------------------------------------------------------- forecast
+let forecastWeak = []; // weak stretches of the shown route's forecast: [{start_m, end_m, reasons, xy_m}]
+
+async function loadForecast() {
+  const fc = (await (await fetch(`api/forecast${q}`)).json()).routes || {};
+  const names = Object.keys(fc);
+  stats.forecastRoutes = names;
+  if (!names.length) return;
+  // the route being taught if it has a forecast, else every forecast route over the site
+  const shown = fc[site.route] ? [site.route] : names;
+  forecastWeak = shown.flatMap((n) => fc[n].weak);
+  const list = $('fc-list');
+  list.replaceChildren();
+  for (const n of shown) {
+    const f = fc[n];
+    const li = document.createElement('li');
+    li.textContent = `${n}: ${f.weak.length} of ${f.stretches} stretches weak ` +
+      `(${(100 * f.weak_share).toFixed(0)} %)${f.stale ? ', stale: re-run virtr forecast' : ''}`;
+    list.append(li);
+    for (const w of f.weak) {
+      const wl = document.createElement('li');
+      wl.className = 'weak';
+      wl.textContent = `${w.start_m.toFixed(0)}–${w.end_m.toFixed(0)} m: ${w.reasons.join(', ').replaceAll('_', ' ')}`;
+      list.append(wl);
+    }
+  }
+  $('fc-route').textContent = shown.length === 1 ? `· ${shown[0]}` : '';
+  $('forecast').hidden = false;
+  stats.forecastWeak = forecastWeak.length;
 }
 
 // ------------------------------------------------------------------------------- HUD
@@ -376,6 +414,7 @@ async function main() {
     scene.add(m);
   }
   setupMinimap();
+  loadForecast().catch((e) => log(`forecast: ${e}`, 'error'));
   await loadMesh();
   connect();
   requestAnimationFrame(frame);
