@@ -163,14 +163,14 @@ class LabelGrid:
 
     def surface_at(self, xy_m: np.ndarray, default: str) -> list[str]:
         """Surface class (``SURFACES``) at points (N, 2); outside or unlabelled: ``default``."""
-        xy = np.atleast_2d(np.asarray(xy_m, dtype=np.float64))
         H, W = self.labels.shape
-        c = np.round((xy[:, 0] - self.origin_xy_m[0]) / self.resolution_m).astype(np.int64)
-        r = np.round((xy[:, 1] - self.origin_xy_m[1]) / self.resolution_m).astype(np.int64)
-        inside = (c >= 0) & (c < W) & (r >= 0) & (r < H)
-        lab = np.zeros(len(xy), dtype=np.int64)
-        lab[inside] = self.labels[r[inside], c[inside]]
-        return [_SURFACE_OF_LABEL.get(int(v), default) for v in lab]
+        x0, y0 = float(self.origin_xy_m[0]), float(self.origin_xy_m[1])
+        out = []
+        for x, y in np.atleast_2d(np.asarray(xy_m, dtype=np.float64)).tolist():
+            c, r = round((x - x0) / self.resolution_m), round((y - y0) / self.resolution_m)
+            lab = int(self.labels[r, c]) if 0 <= c < W and 0 <= r < H else 0
+            out.append(_SURFACE_OF_LABEL.get(lab, default))
+        return out
 
 
 def ground_label_grid(
@@ -261,9 +261,9 @@ class WheelOdometryModel:
             dl, dr = 0.5 * (d[0] + d[2]), 0.5 * (d[1] + d[3])
             idx = [SURFACES.index(u) for u in under]
             cal = SURFACES.index(cfg.calibration_surface)
-            long_ = float(np.mean([cfg.longitudinal_slip[i] for i in idx]))
+            long_ = sum(cfg.longitudinal_slip[i] for i in idx) / len(idx)
             long_ = (1 + long_) / (1 + cfg.longitudinal_slip[cal]) - 1
-            turn = float(np.mean([cfg.turn_slip[i] for i in idx]))
+            turn = sum(cfg.turn_slip[i] for i in idx) / len(idx)
             turn = (1 + turn) / (1 + cfg.turn_slip[cal]) - 1
             mean, diff = 0.5 * (dl + dr) * (1 + long_), (dr - dl) * (1 + long_) * (1 + turn)
             dl, dr = mean - 0.5 * diff, mean + 0.5 * diff
