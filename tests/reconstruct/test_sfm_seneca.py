@@ -30,6 +30,21 @@ def test_seneca_registers_and_georegisters(seneca):
     assert r.elapsed_s < 300
 
 
+def test_seneca_uses_gps_priors_holds_the_focal_and_passes_its_self_check(seneca):
+    """Issue 12: GPS enters bundle adjustment as priors, the nadir survey's focal length is
+    held at its EXIF prior (both Canon cameras' photos), the self-check reports and passes."""
+    _, r = seneca
+    assert r.images_registered == 14, r.summary()
+    assert r.gps_priors["used"] and r.gps_priors["images"] == 14
+    assert r.intrinsics["action"].startswith("held at the prior")
+    assert all(c["source"] == "focal_plane_resolution" for c in r.intrinsics["cameras"])
+    checks = {c["name"]: c for c in r.selfcheck["checks"]}
+    assert not r.selfcheck["failed"], r.summary()
+    assert checks["focal_vs_prior"]["value"] < 0.5
+    assert checks["reprojection"]["status"] == "pass"
+    assert checks["height_vs_gps_altitude"]["status"] in ("pass", "warn")
+
+
 def test_seneca_model_is_metric_z_up_in_the_site_frame(seneca):
     import pycolmap
 

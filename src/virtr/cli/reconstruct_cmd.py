@@ -92,6 +92,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="comma-separated GCP names held out of the fit as checkpoints",
     )
     s.add_argument(
+        "--gcp-threshold",
+        type=positive_float,
+        default=1.0,
+        help="largest horizontal residual of a GCP the robust fit keeps, metres (raise it "
+        "for GCPs surveyed with a handheld GPS)",
+    )
+    s.add_argument(
         "--gcp-heights",
         choices=["auto", "known", "unknown"],
         default="auto",
@@ -234,6 +241,7 @@ def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
         focal_policy=args.focal_policy,
         gcp_checkpoints=tuple(n.strip() for n in args.gcp_checkpoints.split(",") if n.strip()),
         gcp_heights=args.gcp_heights,
+        gcp_inlier_threshold_m=args.gcp_threshold,
     )
     if args.reuse_sfm and args.backend == "sfm" and args.gcp is not None:
         from virtr.reconstruct.gcp_site import regeoregister_sfm

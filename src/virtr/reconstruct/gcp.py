@@ -6,7 +6,9 @@ The recipe of :func:`georegister_by_gcps`:
    ENU (its geo origin, or the points' centroid when the site has none yet);
 2. place each point in the model: seen in >= 2 registered photos, triangulate it (multi-view
    DLT, then Gauss-Newton on the pixel reprojection error; a mark whose reprojection error
-   exceeds ``max_reprojection_px`` is dropped while >= 2 remain); seen in one photo, intersect
+   exceeds ``max_reprojection_px`` is dropped while >= 2 remain: the largest agreeing subset is
+   kept); a mark on the very pixel of another point's mark in the same photo is reported as
+   copied; seen in one photo, intersect
    its viewing ray with the local ground: a robust plane through the model points that photo
    sees within ``ground_radius_px`` of the mark (``single_view="skip"`` leaves it out);
 3. fit the model onto the control points (:mod:`virtr.reconstruct.gcp_fit`: a Sim(3) when
@@ -24,6 +26,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -222,38 +225,76 @@ def _place_single(rec, image_name: str, px: np.ndarray, P, xn, opts, thr) -> np.
     return intersect_ray_plane(camera_centres(P)[0], ray_directions(P, xn)[0], plane)
 
 
-def _place(rec, gcp: GroundControlPoint, opts: GcpOptions, thr: float):
+def _best_views(P, xn, f, max_px: float):
+    """The largest subset of >= 2 views whose triangulation reprojects within ``max_px``
+    (the smallest error among equally large ones): (indices, TriangulatedPoint) or None."""
+    n = len(P)
+    for k in range(n, 1, -1):
+        best = None
+        for sub in itertools.combinations(range(n), k):
+            idx = list(sub)
+            try:
+                t = triangulate_views(P[idx], xn[idx], f[idx])
+            except InputError:
+                continue
+            err = float(t.reprojection_px.max())
+            if err <= max_px and (best is None or err < best[2]):
+                best = (idx, t, err)
+        if best is not None:
+            return best[0], best[1]
+    return None
+
+
+def _place(rec, gcp: GroundControlPoint, opts: GcpOptions, thr: float, copied: dict):
     """(xyz or None, method, views, max reprojection px, reason)."""
     names, P, xn, f, px = _views(rec, gcp)
     if not names:
         return None, "", 0, float("nan"), "not marked in any registered photo"
     if len(names) == 1:
+        other = copied.get((gcp.name, names[0]))
+        if other is not None:
+            return (
+                None,
+                "",
+                1,
+                float("nan"),
+                (
+                    f"its only mark, in {names[0]}, is the pixel of {other}'s mark there (a "
+                    "copied mark?); mark it in its own photos"
+                ),
+            )
         if opts.single_view == "skip":
             return None, "", 1, float("nan"), "marked in one registered photo only"
         X = _place_single(rec, names[0], px[0], P, xn, opts, thr)
         if X is None:
             return None, "", 1, float("nan"), "one view and too few model points near its mark"
         return X, "ray_ground", 1, float("nan"), "one view: ray meets the local ground plane"
-    keep = np.arange(len(names))
-    reason = ""
-    while True:
-        try:
-            t = triangulate_views(P[keep], xn[keep], f[keep])
-        except InputError as exc:
-            return None, "", len(keep), float("nan"), f"cannot triangulate ({exc})"
-        worst = int(np.argmax(t.reprojection_px))
-        if t.reprojection_px[worst] <= opts.max_reprojection_px:
-            return t.xyz, "triangulated", len(keep), float(t.reprojection_px.max()), reason
-        if len(keep) <= 2:
-            return (
-                None,
-                "",
-                len(keep),
-                float(t.reprojection_px.max()),
-                f"its marks disagree by {t.reprojection_px.max():.0f} px; check them",
-            )
-        reason = f"dropped the mark in {names[keep[worst]]} ({t.reprojection_px[worst]:.0f} px)"
-        keep = np.delete(keep, worst)
+    found = _best_views(P, xn, f, opts.max_reprojection_px)
+    if found is None:
+        return (
+            None,
+            "",
+            len(names),
+            float("nan"),
+            (
+                f"no two of its {len(names)} marks agree within {opts.max_reprojection_px:.0f} px "
+                "(or they meet behind a camera); check them"
+            ),
+        )
+    idx, t = found
+    dropped = [names[i] for i in range(len(names)) if i not in idx]
+    reason = f"dropped its disagreeing mark in {', '.join(dropped)}" if dropped else ""
+    return t.xyz, "triangulated", len(idx), float(t.reprojection_px.max()), reason
+
+
+def _copied_marks(gcps: GcpList, tol_px: float = 2.0) -> dict[tuple[str, str], str]:
+    """(point name, image) -> the other point whose mark in that image is within ``tol_px``."""
+    out = {}
+    marks = [(g.name, o.image, o.px) for g in gcps.points for o in g.observations]
+    for (a, im_a, pa), (b, im_b, pb) in itertools.combinations(marks, 2):
+        if a != b and im_a == im_b and np.linalg.norm(pa - pb) <= tol_px:
+            out[(a, im_a)], out[(b, im_b)] = b, a
+    return out
 
 
 def model_up(rec, seed: int = 0, thr: float | None = None) -> np.ndarray:
@@ -290,7 +331,8 @@ def georegister_by_gcps(
     known = gcps.heights_known if opts.heights == "auto" else opts.heights == "known"
     site = geodetic_to_enu(gcps.wgs84_llh(), origin.lat_deg, origin.lon_deg, origin.alt_m)
     thr = _ground_threshold(rec)
-    placed = [_place(rec, g, opts, thr) for g in gcps.points]
+    copied = _copied_marks(gcps)
+    placed = [_place(rec, g, opts, thr, copied) for g in gcps.points]
     ok = [i for i, p in enumerate(placed) if p[0] is not None]
     ctl = [i for i in ok if gcps.points[i].name not in checkpoints]
     chk = [i for i in ok if gcps.points[i].name in checkpoints]

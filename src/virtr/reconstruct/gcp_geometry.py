@@ -121,7 +121,7 @@ def fit_plane(points: np.ndarray) -> Plane:
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 3:
         raise InputError(f"a plane needs (N >= 3, 3) points, got {p.shape}")
     c = p.mean(axis=0)
-    n = np.linalg.svd(p - c)[2][-1]
+    n = np.linalg.svd(p - c, full_matrices=False)[2][-1]
     d = (p - c) @ n
     return Plane(n, float(n @ c), float(np.sqrt(np.mean(d**2))), np.ones(len(p), bool))
 
