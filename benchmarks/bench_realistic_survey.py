@@ -37,6 +37,7 @@ Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -123,6 +124,8 @@ def scale_figures(site: Path) -> dict:
         "map_ground_depth_ratio": depth_map,
         "nadir_cameras_with_ground": n_depth,
         "num_points3D": len(raw),
+        "S_truth_sfm": S,
+        "offset_m": np.mean(tru - est, axis=0),
     }
 
 
@@ -137,6 +140,11 @@ def main() -> None:
     ap.add_argument("--nadir-only", action="store_true",
                     help="fly the nadir grid only (the flat nadir survey of the issue's "
                     "real photos; oblique views decouple focal from height)")  # fmt: skip
+    ap.add_argument(
+        "--camera-model",
+        default=None,
+        help="SfmConfig.camera_model (default: SfmConfig's, SIMPLE_RADIAL)",
+    )
     ap.add_argument("--refine", choices=("auto", "yes", "no"), default="auto",
                     help="SfmConfig.refine_intrinsics")  # fmt: skip
     args = ap.parse_args()
@@ -179,6 +187,8 @@ def main() -> None:
             max_image_size_px=960, max_num_features=2048, matcher="spatial",
             spatial_max_neighbors=15, spatial_max_distance_m=40.0, refine_intrinsics=refine,
         )  # fmt: skip
+        if args.camera_model:
+            cfg = dataclasses.replace(cfg, camera_model=args.camera_model)
         r = run_sfm(site, cfg)
         print("sfm:", r.summary().replace("\n", "\n  "))
     times["sfm"] = time.perf_counter() - t0
@@ -203,16 +213,30 @@ def main() -> None:
     acc = None
     if args.mvs:
         from bench_recon_parking import accuracy
+        from virtr.core.sim3 import apply_similarity
         from virtr.reconstruct.mvs import MvsConfig, run_mvs
+        from virtr.reconstruct.products import load_recon
 
         t0 = time.perf_counter()
-        m = run_mvs(site, MvsConfig())
-        times["mvs"] = time.perf_counter() - t0
-        print("mvs:", m.summary().replace("\n", "\n  "))
-        acc = accuracy(m.recon.points_m, world)
+        if args.reuse and (site / "recon" / "recon.json").is_file():
+            cloud = load_recon(site, verify=False).recon.points_m
+            print("mvs (reused)")
+        else:
+            m = run_mvs(site, MvsConfig())
+            times["mvs"] = time.perf_counter() - t0
+            print("mvs:", m.summary().replace("\n", "\n  "))
+            cloud = m.recon.points_m
+        acc = accuracy(cloud, world)
         comp = acc.get("completeness", float("nan"))
-        print(f"cloud to truth: median {acc['median_m']:.4f} m, p90 {acc['p90_m']:.4f} m, "
-              f"ground completeness along the route {comp:.3f}")  # fmt: skip
+        off = fig["offset_m"]
+        print(f"cloud to truth (delivered map): median {acc['median_m']:.4f} m, p90 "
+              f"{acc['p90_m']:.4f} m, ground completeness along the route {comp:.3f}; mean "
+              f"camera offset truth - map ({off[0]:+.2f}, {off[1]:+.2f}, "
+              f"{off[2]:+.2f}) m")  # fmt: skip
+        fa = accuracy(apply_similarity(fig["S_truth_sfm"], cloud), world)
+        print(f"cloud to truth after the cameras' Sim(3) fit (offset and scale removed, as the "
+              f"issue compared real clouds): median {fa['median_m']:.4f} m, p90 "
+              f"{fa['p90_m']:.4f} m, completeness {fa.get('completeness', 0):.3f}")  # fmt: skip
     total = sum(v for k, v in times.items() if k != "world")
     print("stage seconds:", {k: round(v, 1) for k, v in times.items()},
           f"pipeline total {total:.0f} s (a shared 2-core machine: pessimistic)")  # fmt: skip
