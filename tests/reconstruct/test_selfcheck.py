@@ -81,3 +81,25 @@ def test_map_and_teach_refuse_a_failed_reconstruction_unless_forced(tmp_path, ca
     # forced: the refusal becomes a warning and the command goes on (here to the next error)
     main(["map", "--site", str(site), "--route", "r1", "--force"])
     assert "warning: using a reconstruction that failed" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("rel_alt_m", "yaw_deg", "bad"), [(60.0, 0.0, None),
+                         (50.0, 0.0, "height_vs_relative_altitude"),
+                         (60.0, 25.0, "gimbal_yaw_vs_orientation")])  # fmt: skip
+def test_dji_xmp_heights_and_gimbal_angles_are_checked(tmp_path, rel_alt_m, yaw_deg, bad):
+    """The survey flew at 60 m over ground at ~0 m, camera tops to the north, ~nadir."""
+    from virtr.io.exif import write_jpeg
+    from virtr.survey.xmp import dji_xmp_packet
+
+    site, rec = _site(tmp_path)
+    (site / "images").mkdir()
+    for im in rec.images.values():
+        tags = {"RelativeAltitude": rel_alt_m, "GimbalPitchDegree": -89.0,
+                "GimbalYawDegree": yaw_deg}  # fmt: skip
+        write_jpeg(site / "images" / im.name, np.zeros((8, 16, 3), np.uint8),
+                   xmp=dji_xmp_packet(tags))  # fmt: skip
+    c = {x.name: x for x in check_site(site).checks}
+    assert c["height_vs_relative_altitude"].status != "skip"
+    assert c["gimbal_vs_orientation"].value < 5.0
+    for name in ("height_vs_relative_altitude", "gimbal_yaw_vs_orientation"):
+        assert (c[name].status == "fail") == (name == bad), c[name].message

@@ -236,7 +236,8 @@ def run_mvs(site_dir: str | os.PathLike[str], config: MvsConfig = MvsConfig()) -
         "mesh_triangles": 0 if mesh is None else len(mesh.triangles),
         "seconds": seconds,
     }
-    sfm_facts = {k: report.get(k) for k in ("images_registered", "alignment", "scale")}
+    facts = ("images_registered", "alignment", "scale", "selfcheck", "intrinsics", "gcp")
+    sfm_facts = {k: report.get(k) for k in facts}  # recon.json carries the SfM self-check
     recon = Reconstruction(
         pts, normals, rgb, mesh, backend="mvs",
         provenance={"config": config_to_dict(config), "sfm": sfm_facts},

@@ -12,7 +12,8 @@ Checks (each "pass", "warn", "fail" or "skip" with its value and limits):
   EXIF GPS altitudes (the vertical scale, independent of the geoid / barometer offset);
 * ``gps_residuals``: RMS of the GPS residuals, and their pattern: the share of the residual
   variance a linear trend over the block explains (a tilt or scale error shows as a trend);
-* ``gimbal_vs_orientation``: the photos' off-nadir angles against the XMP gimbal pitch;
+* ``gimbal_vs_orientation``: the photos' off-nadir angles against the XMP gimbal pitch, and
+  ``gimbal_yaw_vs_orientation``: the heading of the image's top against the gimbal yaw;
 * ``reprojection``: the model's mean reprojection error, pixels;
 * ``ground_roughness``: RMS of the model points about local planes on the flattest 25 % of
   5 m cells (sparse-point noise on flat ground; a warped or noisy model is rough);
@@ -216,6 +217,8 @@ def run_checks(rec, report: dict, meta: dict, route_xy: np.ndarray | None = None
         _grade("gimbal_vs_orientation", gim, 5.0, 15.0, "deg", "no XMP gimbal pitch"
                if gim is None else f"off-nadir angle vs gimbal pitch: median {gim:.1f} deg")
     )  # fmt: skip
+    checks.append(_yaw_check(ims, [meta.get(n, {}) for n in names]) if metric else _grade(
+        "gimbal_yaw_vs_orientation", None, 5.0, 15.0, "deg", "scale unknown"))  # fmt: skip
     rp = float(rec.compute_mean_reprojection_error())
     checks.append(_grade("reprojection", rp, 1.0, 2.0, "px", f"mean reprojection {rp:.2f} px"))
     rough = _roughness(rec) if metric else None
@@ -226,6 +229,22 @@ def run_checks(rec, report: dict, meta: dict, route_xy: np.ndarray | None = None
     checks.append(_route_coverage(rec, route_xy) if metric else _grade(
         "route_coverage", None, 0, 0, "", "scale unknown"))  # fmt: skip
     return SelfCheckReport(tuple(checks))
+
+
+def _yaw_check(ims, metas) -> Check:
+    """Heading of the image's top (camera -y) in the site frame vs the XMP gimbal yaw, for
+    photos within 30 deg of nadir (degrees clockwise from north)."""
+    d = []
+    for im, m in zip(ims, metas, strict=True):
+        if "gimbal_yaw_deg" not in m or m.get("gimbal_pitch_deg", -90.0) > -60.0:
+            continue
+        up_img = np.asarray(im.cam_from_world().rotation.matrix()).T @ [0.0, -1.0, 0.0]
+        az = np.degrees(np.arctan2(up_img[0], up_img[1]))
+        d.append(abs((az - m["gimbal_yaw_deg"] + 180.0) % 360.0 - 180.0))
+    med = float(np.median(d)) if len(d) >= 3 else None
+    return _grade("gimbal_yaw_vs_orientation", med, 5.0, 15.0, "deg", "no XMP gimbal yaw on "
+                  "nadir photos" if med is None else f"image heading vs gimbal yaw: median "
+                  f"{med:.1f} deg over {len(d)} photos")  # fmt: skip
 
 
 def _route_coverage(rec, route_xy) -> Check:
@@ -243,8 +262,9 @@ def _route_coverage(rec, route_xy) -> Check:
 
 
 def photo_meta(images: Path, names) -> dict:
-    """Per photo name: focal_px (EXIF), relative_altitude_m and gimbal_pitch_deg (DJI XMP),
-    gps_alt_m (EXIF); unreadable photos give {}."""
+    """Per photo name: focal_px (EXIF), relative_altitude_m, gimbal_pitch_deg and
+    gimbal_yaw_deg (DJI XMP), gps_alt_m (XMP AbsoluteAltitude, else EXIF GPS altitude);
+    unreadable photos give {}."""
     from virtr.io.exif import read_dji_xmp, read_focal, read_gps
 
     out = {}
@@ -259,8 +279,12 @@ def photo_meta(images: Path, names) -> dict:
                 m["relative_altitude_m"] = x["RelativeAltitude"]
             if "GimbalPitchDegree" in x:
                 m["gimbal_pitch_deg"] = x["GimbalPitchDegree"]
+            if "GimbalYawDegree" in x:
+                m["gimbal_yaw_deg"] = x["GimbalYawDegree"]
             g = read_gps(images / n)
-            if g is not None and g[2] is not None:
+            if "AbsoluteAltitude" in x:  # DJI's fused barometric / GNSS altitude
+                m["gps_alt_m"] = x["AbsoluteAltitude"]
+            elif g is not None and g[2] is not None:
                 m["gps_alt_m"] = g[2]
         except DataError:
             pass
