@@ -12,7 +12,7 @@ from survey_worlds import box_world
 
 from virtr.core.errors import ConfigError
 from virtr.core.geo import geodetic_to_enu
-from virtr.io.exif import read_focal, read_gps
+from virtr.io.exif import read_dji_xmp, read_focal, read_gps
 from virtr.sensors.camera import OpenCVCamera, PinholeCamera
 from virtr.survey import SurveyConfig, SurveyRenderer, run_survey
 from virtr.survey.attitude import wrap_deg
@@ -155,6 +155,8 @@ def test_exif_carries_nominal_values_and_noisy_gps_and_xmp_the_dji_tags(drone_si
         errs.append(np.hypot(*r["gps_error_enu_m"][:2]))
         tags = _xmp_tags(p)
         assert set(tags) == set(DJI_TAGS)
+        read = read_dji_xmp(p)  # the reader SfM uses sees the same tags
+        assert all(read[k] == pytest.approx(v, abs=1e-9) for k, v in tags.items())
         assert tags["AbsoluteAltitude"] == pytest.approx(alt, abs=0.006)
         drift = r["gps_error_enu_m"][2] - CameraRealism().baro_offset_m
         assert tags["RelativeAltitude"] == pytest.approx(T[2, 3] - takeoff + drift, abs=0.006)
