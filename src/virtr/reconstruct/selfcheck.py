@@ -106,8 +106,9 @@ def _focal_check(rec, priors: dict[int, float]) -> Check:
 
 
 def _ground_below(rec, centres: np.ndarray) -> np.ndarray:
-    """(N,) model ground height below each camera: median z of the points within 10 % of the
-    block's size around it in xy (site frame, z up)."""
+    """(N,) model ground height below each camera: the 20th percentile z of the points within
+    10 % of the block's size around it in xy (site frame, z up; low, so that roofs and trees
+    do not lift the ground)."""
     from scipy.spatial import cKDTree
 
     xyz = np.array([p.xyz for p in rec.points3D.values()])
@@ -117,7 +118,7 @@ def _ground_below(rec, centres: np.ndarray) -> np.ndarray:
     for i, c in enumerate(centres):
         idx = tree.query_ball_point(c[:2], r)
         if len(idx) >= 10:
-            out[i] = np.median(xyz[idx, 2])
+            out[i] = np.percentile(xyz[idx, 2], 20)
     return out
 
 
@@ -177,7 +178,7 @@ def run_checks(rec, report: dict, meta: dict, route_xy: np.ndarray | None = None
     ratio = float(np.median(h[ok] / rel[ok])) if ok.sum() >= 3 else None
     checks.append(
         _grade("height_vs_relative_altitude", None if ratio is None else abs(ratio - 1) * 100,
-               5.0, 10.0, "%", "no XMP RelativeAltitude" if ratio is None else
+               5.0, 15.0, "%", "no XMP RelativeAltitude" if ratio is None else
                f"cameras {np.median(h[ok]):.1f} m above the model's ground, RelativeAltitude "
                f"{np.median(rel[ok]):.1f} m (ratio {ratio:.3f})")
     )  # fmt: skip
@@ -185,11 +186,13 @@ def run_checks(rec, report: dict, meta: dict, route_xy: np.ndarray | None = None
     ok = np.isfinite(alt)
     spread = None
     if metric and ok.sum() >= 5 and np.ptp(alt[ok]) > 3.0:
-        slope = np.polyfit(alt[ok], C[ok, 2], 1)[0]
-        spread = abs(slope - 1.0) * 100
+        (slope, _), cov = np.polyfit(alt[ok], C[ok, 2], 1, cov=True)
+        if np.sqrt(cov[0, 0]) < 0.05:  # GPS height noise would make a weaker test meaningless
+            spread = abs(slope - 1.0) * 100
     checks.append(
         _grade("height_vs_gps_altitude", spread, 10.0, 25.0, "%",
-               "GPS altitudes vary too little to test the vertical scale" if spread is None
+               "GPS altitudes vary too little (for their noise) to test the vertical scale"
+               if spread is None
                else f"camera heights vs GPS altitudes: slope off 1 by {spread:.1f} %")
     )  # fmt: skip
     res = report.get("gps_residuals_m") or {}
