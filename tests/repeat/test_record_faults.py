@@ -32,6 +32,8 @@ def _row(k: int, x: float, accepted: bool = True) -> dict:
         arc_length_m=x,
         t_estimator_s=0.01,
         t_control_s=0.002,
+        sigma_lateral_m=0.05,
+        strain_map=np.zeros(5),
         T_world_base_true=T,
     )
 

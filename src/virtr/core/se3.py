@@ -173,6 +173,21 @@ def exp(xi: np.ndarray) -> np.ndarray:
     return from_rt(R, t)
 
 
+def adjoint(T: np.ndarray) -> np.ndarray:
+    """(6, 6) adjoint of a pose (4, 4) for twists ordered (rho, phi).
+
+    ``T exp(xi) = exp(adjoint(T) @ xi) T``; a right-perturbation covariance ``P`` of a pose
+    ``A`` becomes ``adjoint(inverse(B)) P adjoint(inverse(B))^T`` for ``A @ B``.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    R, t = T[:3, :3], T[:3, 3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[:3, 3:] = hat(t) @ R
+    Ad[3:, 3:] = R
+    return Ad
+
+
 def log(T: np.ndarray) -> np.ndarray:
     """Twists (..., 6) ``(rho [m], phi [rad])`` of poses (..., 4, 4); inverse of :func:`exp`."""
     T = np.asarray(T, dtype=np.float64)

@@ -45,8 +45,15 @@ import numpy as np
 from virtr.core import se3
 from virtr.core.errors import ConfigError, InputError
 from virtr.core.types import Submap, Vertex
+from virtr.localize.deformation import (
+    NUM_STRAIN,
+    DeformationConfig,
+    StrainFilter,
+    heading_offset_rad,
+    turn_heading,
+)
 from virtr.localize.health import DEAD_RECKONING, LOST, HealthConfig, HealthMonitor
-from virtr.localize.registration import RegistrationConfig, register
+from virtr.localize.registration import RegistrationConfig, RegistrationPrior, register
 from virtr.localize.voxel_map import TargetBuild
 
 SubmapSource = Callable[[int], Submap]
@@ -110,15 +117,46 @@ class ChainConfig:
     """... and this many behind it."""
     registration: RegistrationConfig = field(
         default_factory=lambda: RegistrationConfig(
-            max_source_points=1000, translation_tol_m=3e-3, rotation_tol_rad=3e-3
+            max_source_points=1000,
+            translation_tol_m=3e-3,
+            rotation_tol_rad=3e-3,
+            distance_scale_m=8.0,
         )
     )
     """Registration of the live scan to the trunk's submap. From the odometry prior 1000 scan
     points pin the pose as well as 2000 at half the cost; it has converged once an update is
     below 3 mm / 3 mrad (against a reconstruction's sparse, noisy submap the last millimetres
-    wander and a tighter test refuses good localizations)."""
+    wander and a tighter test refuses good localizations). Pairs are weighed by a Gaussian of
+    their range with an 8 m scale: a drone map is bent and stretched over tens of metres, so
+    near features tell where the robot is in the map's own geometry (on the twin's parking
+    site with a realistic map error, open loop: lateral RMSE 10.4 cm with 8 m against 12.8 cm
+    unweighted, 12.8 cm with 6 m, where fewer localizations passed the conditioning check)."""
     health: HealthConfig = field(default_factory=HealthConfig)
     """Acceptance thresholds and dead-reckoning limits."""
+    deformation: DeformationConfig | None = field(default_factory=DeformationConfig)
+    """Estimate the map's planar strain about the robot with each localization
+    (:mod:`virtr.localize.deformation`), so the pose is the robot's in the map's own, possibly
+    stretched, geometry; None: rigid registration (the paper's)."""
+    fuse_odometry: bool = True
+    """Weigh each localization against the odometry's prediction since the last one (its
+    covariance grown by ``odometry_sigma_per_sqrt_m``), maximum a posteriori, instead of
+    replacing the prediction: the metric odometry smooths what one scan against a noisy,
+    distorted map gets wrong."""
+    odometry_sigma_per_sqrt_m: tuple[float, float] = (0.01, 0.002)
+    """Standard deviation the odometry adds per square root of metre driven: translation (m)
+    and rotation (rad), per axis (the twin's LiDAR odometry drifts ~0.4 cm per metre)."""
+    residual_sigma_m: float = 0.05
+    """Floor of the scan-to-submap residual standard deviation that weighs a scan against
+    the priors, metres (a reconstruction's surface noise)."""
+    effective_points: float = 100.0
+    """Independent constraints one localization is worth (scan points near each other see
+    the same map error)."""
+    map_error_sigma_m: float = 0.05
+    """Standard deviation of the map's local position error relative to the world that no
+    scan can see (a map that is shifted or bent consistently around the robot looks right
+    to the LiDAR), metres; added to the lateral uncertainty. Set it from what is known of the
+    reconstruction (its checkpoints, its error model): ~5 cm for a good photogrammetric map,
+    10-15 cm for a typical one."""
     target_cache: int = 4
     """Submap registration targets (KD-trees) kept in memory."""
     prefetch_ahead: int = 15
@@ -128,6 +166,17 @@ class ChainConfig:
     def __post_init__(self) -> None:
         if self.target_cache < 2 or self.prefetch_ahead < 0:
             raise ConfigError("target_cache must be >= 2 and prefetch_ahead >= 0")
+        if not (math.isfinite(self.map_error_sigma_m) and self.map_error_sigma_m >= 0):
+            raise ConfigError(
+                f"map_error_sigma_m must be a finite number >= 0, got {self.map_error_sigma_m}"
+            )
+        if not (self.residual_sigma_m > 0 and self.effective_points > 0) or any(
+            not (math.isfinite(v) and v >= 0) for v in self.odometry_sigma_per_sqrt_m
+        ):
+            raise ConfigError(
+                "residual_sigma_m and effective_points must be > 0 and "
+                "odometry_sigma_per_sqrt_m finite and >= 0"
+            )
 
 
 @dataclass(frozen=True)
@@ -147,6 +196,14 @@ class ChainEstimate:
         min_eigenvalue: smallest Hessian eigenvalue per matched point (nan: not registered).
         since_localized_s: time since the last accepted localization, s.
         localize_s: computer time of the localization step, s.
+        strain_map: (5,) the map's estimated strain in the teach map's frame
+            (:data:`~virtr.localize.deformation.STRAIN_NAMES`; zeros when not estimated).
+        cov_base: (6, 6) covariance of the estimate (translation, rotation) in base_link,
+            m^2 / rad^2: the odometry-fused covariance of the last localization carried over
+            the odometry since, plus the map-error (cluster-robust) covariance of that
+            localization (nan before the first localization).
+        sigma_lateral_m: standard deviation of the estimate sideways (base_link y), metres:
+            the robot's own bound on its lateral error (nan before the first localization).
     """
 
     stamp_ns: int
@@ -161,6 +218,9 @@ class ChainEstimate:
     min_eigenvalue: float
     since_localized_s: float
     localize_s: float
+    strain_map: np.ndarray = field(default_factory=lambda: np.zeros(NUM_STRAIN))
+    cov_base: np.ndarray = field(default_factory=lambda: np.full((6, 6), np.nan), repr=False)
+    sigma_lateral_m: float = math.nan
 
 
 class LocalizationChain:
@@ -186,7 +246,14 @@ class LocalizationChain:
         self._T_trunk_base = np.eye(4)
         self._T_odom_prev: np.ndarray | None = None
         self._odom_dist_m = 0.0
+        self._strain_dist_m = 0.0
+        self._cov_base: np.ndarray | None = None  # pose covariance since the last localization
+        self._cov_map_error = np.zeros((6, 6))  # cluster-robust term of the last localization
+        self._heading_offset = 0.0  # rad: registered heading -> heading to steer by (strain)
         self._localized = False
+        d = self.config.deformation
+        self.strain = None if d is None else StrainFilter(d)
+        """The map's strain along the route (None: not estimated)."""
 
     def initialize(self, trunk_index: int, T_trunk_base: np.ndarray) -> None:
         """Start at a vertex with a pose hint (e.g. identity: the robot is at the route start)."""
@@ -195,12 +262,20 @@ class LocalizationChain:
         self._trunk = int(trunk_index)
         self._T_trunk_base = se3.validate_pose(T_trunk_base, "T_trunk_base").copy()
         self._T_odom_prev = None
+        self._cov_base = None
+        self._cov_map_error = np.zeros((6, 6))
+        self._heading_offset = 0.0
         self._localized = False
 
     @property
     def T_map_base(self) -> np.ndarray:
-        """(4, 4) current estimate in the teach map frame."""
-        return self.vertices.T_map_vertex[self._trunk] @ self._T_trunk_base
+        """(4, 4) current estimate in the teach map frame (heading as steered by)."""
+        return self.vertices.T_map_vertex[self._trunk] @ self._steered()
+
+    def _steered(self) -> np.ndarray:
+        """``T_trunk_base`` with the strained map's heading (the state keeps the registered
+        one, so the correction never feeds back into the next registration's prior)."""
+        return turn_heading(self._T_trunk_base, self._heading_offset)
 
     def _target(self, submap_id: int) -> object:
         tgt = self._targets.get(submap_id)
@@ -255,6 +330,30 @@ class LocalizationChain:
             self._keep(submap_id, build.result())
         return True
 
+    def _predict_covariance(self, step: np.ndarray, dist_m: float) -> None:
+        """Carry the pose covariance over an odometry step (base frame, right perturbation)."""
+        if self._cov_base is None:
+            return
+        Ad = se3.adjoint(se3.inverse(step))
+        st, sr = self.config.odometry_sigma_per_sqrt_m
+        q = np.repeat([st * st, sr * sr], 3) * dist_m
+        self._cov_base = Ad @ self._cov_base @ Ad.T + np.diag(q)
+        self._cov_map_error = Ad @ self._cov_map_error @ Ad.T
+
+    def _prior(self, T_map_sv: np.ndarray) -> RegistrationPrior | None:
+        """The priors of this scan's registration: odometry prediction and map strain."""
+        c = self.config
+        strain = None
+        if self.strain is not None:
+            strain = self.strain.prior_in(T_map_sv, self._odom_dist_m - self._strain_dist_m)
+            self._strain_dist_m = self._odom_dist_m
+        pose_info = None
+        if c.fuse_odometry and self._cov_base is not None and self._localized:
+            pose_info = np.linalg.inv(self._cov_base)
+        if strain is None and pose_info is None and not c.fuse_odometry:
+            return None
+        return RegistrationPrior(pose_info, strain, c.residual_sigma_m, c.effective_points)
+
     def _search_trunk(self, T_map_prior: np.ndarray) -> int:
         c = self.config
         lo = max(0, self._trunk - c.search_back)
@@ -275,8 +374,10 @@ class LocalizationChain:
         # 1. predict with the odometry increment
         if self._T_odom_prev is not None:
             step = se3.relative(self._T_odom_prev, T_odom_base)
-            self._odom_dist_m += float(np.linalg.norm(step[:3, 3]))
+            dist = float(np.linalg.norm(step[:3, 3]))
+            self._odom_dist_m += dist
             self._T_trunk_base = self._T_trunk_base @ step
+            self._predict_covariance(step, dist)
         self._T_odom_prev = np.array(T_odom_base, dtype=np.float64)
         # 2. trunk search around the prior
         T_map_prior = V.T_map_vertex[self._trunk] @ self._T_trunk_base
@@ -289,11 +390,13 @@ class LocalizationChain:
         if cloud is not None:
             T_sv_trunk = V.T_submap_vertex[self._trunk]
             T_sv_prior = T_sv_trunk @ T_trunk_prior
+            T_map_sv = V.T_map_vertex[self._trunk] @ se3.inverse(T_sv_trunk)
             res = register(
                 cloud,
                 self._target(int(V.submap_ids[self._trunk])),
                 T_sv_prior,
                 self.config.registration,
+                prior=self._prior(T_map_sv),
             )
             ratio = float(res.matched_ratio)
             eig = float(res.hessian_eigenvalues[0])
@@ -306,11 +409,23 @@ class LocalizationChain:
             # 4. accept or keep the prior
             if why is None:
                 accepted, reason, self._localized = True, "", True
-                T_trunk_prior = se3.inverse(T_sv_trunk) @ res.T_target_source
+                T_sv_base = res.T_target_source
+                if res.covariance is not None:
+                    self._cov_base = res.covariance[:6, :6].copy()
+                    self._cov_map_error = res.covariance_robust
+                if res.strain is not None and res.covariance is not None:
+                    self.strain.update(T_map_sv, res.strain, res.covariance[6:, 6:])
+                    self._heading_offset = heading_offset_rad(T_sv_base, res.strain)
+                T_trunk_prior = se3.inverse(T_sv_trunk) @ T_sv_base
             else:
                 reason = why
         self._T_trunk_base = T_trunk_prior
         h = self.health.update(stamp_ns * 1e-9, self._odom_dist_m, accepted)
+        cov = (
+            np.full((6, 6), np.nan)
+            if self._cov_base is None
+            else self._cov_base + self._cov_map_error
+        )
         if h.state == LOST and not reason:
             reason = "lost"
         elif h.state == DEAD_RECKONING and accepted:
@@ -319,8 +434,8 @@ class LocalizationChain:
             stamp_ns=int(stamp_ns),
             trunk_index=self._trunk,
             trunk_id=int(V.ids[self._trunk]),
-            T_trunk_base=self._T_trunk_base.copy(),
-            T_map_base=V.T_map_vertex[self._trunk] @ self._T_trunk_base,
+            T_trunk_base=self._steered(),
+            T_map_base=V.T_map_vertex[self._trunk] @ self._steered(),
             state=h.state,
             accepted=accepted,
             reason=reason,
@@ -328,4 +443,9 @@ class LocalizationChain:
             min_eigenvalue=eig,
             since_localized_s=h.since_localized_s,
             localize_s=time.perf_counter() - t0,
+            strain_map=np.zeros(NUM_STRAIN) if self.strain is None else self.strain.mean_map.copy(),
+            cov_base=cov,
+            sigma_lateral_m=float(
+                math.sqrt(max(cov[1, 1], 0.0) + self.config.map_error_sigma_m**2)
+            ),
         )

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from virtr.core.errors import ConfigError, InputError
-from virtr.core.se3 import exp, validate_pose
+from virtr.core.se3 import exp, log, validate_pose
+from virtr.localize.deformation import NUM_STRAIN, StrainPrior, strain_matrix
 from virtr.localize.preprocess import Cloud, as_points, transform_points
 from virtr.localize.voxel_map import RegistrationTarget, make_target
 
@@ -34,6 +35,7 @@ __all__ = [
     "LTR_STAGES",
     "IcpStage",
     "RegistrationConfig",
+    "RegistrationPrior",
     "RegistrationResult",
     "RegistrationTarget",
     "make_target",
@@ -116,6 +118,13 @@ class RegistrationConfig:
     """Threads for the KdTree searches and small_gicp."""
     seed: int = 0
     """Seed of the source subset."""
+    distance_scale_m: float | None = None
+    """Weigh each pair by a Gaussian of its source point's horizontal range from the source
+    origin with this scale, metres (None: no range weighting). Near a robot a distorted map
+    is best approximated by one similarity, so localization against a reconstruction trusts
+    the near features more."""
+    strain_tol: float = 1e-4
+    """With a strain prior, a stage also needs the strain update below this to end."""
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -138,6 +147,40 @@ class RegistrationConfig:
             raise ConfigError("stages must be non-empty, with iterations >= 1 and scales > 0")
         if self.max_source_points < 6 or self.num_threads < 1:
             raise ConfigError("max_source_points must be >= 6 and num_threads >= 1")
+        if self.distance_scale_m is not None and not self.distance_scale_m > 0:
+            raise ConfigError(f"distance_scale_m must be > 0 or None, got {self.distance_scale_m}")
+
+
+@dataclass(frozen=True)
+class RegistrationPrior:
+    """What is known before a registration, weighed against the scan (maximum a posteriori).
+
+    The scan's point-to-plane information is scaled to 1 / m^2 by the residual variance and
+    by the number of independent constraints it is worth, then added to these priors.
+
+    Attributes:
+        pose_information: (6, 6) inverse covariance of the initial guess (translation,
+            rotation) in the source frame, 1 / m^2, 1 / rad^2 (e.g. the odometry's
+            prediction since the last localization), or None: no pose prior.
+        strain: a prior on the target map's strain about the source origin
+            (:class:`~virtr.localize.deformation.StrainPrior`): the strain is then estimated
+            with the pose; None: rigid registration.
+        residual_sigma_m: floor of the residual standard deviation, metres (the map's
+            surface noise).
+        effective_points: independent constraints a scan is worth: neighbouring points see
+            the same map error, so 1000 registered points are not 1000 measurements.
+    """
+
+    pose_information: np.ndarray | None = None
+    strain: StrainPrior | None = None
+    residual_sigma_m: float = 0.05
+    effective_points: float = 100.0
+
+    def __post_init__(self) -> None:
+        if not (self.residual_sigma_m > 0 and self.effective_points > 0):
+            raise ConfigError("RegistrationPrior needs residual_sigma_m > 0, effective_points > 0")
+        if self.pose_information is not None and np.shape(self.pose_information) != (6, 6):
+            raise InputError("RegistrationPrior.pose_information must be (6, 6)")
 
 
 @dataclass(frozen=True)
@@ -155,12 +198,24 @@ class RegistrationResult:
             (``num_matched / num_source``).
         rmse_m: root mean square point-to-plane residual of the inliers, metres.
         hessian: (6, 6) point-to-plane Gauss-Newton information sum_i w_i J_i^T J_i / num_matched
-            at the final pose, in the source frame, order (translation, rotation); the same
-            definition for every engine so health checks can compare them.
+            (/ the sum of range weights when range-weighted) at the final pose, in the source
+            frame, order (translation, rotation); the same definition for every engine so
+            health checks can compare them.
         hessian_eigenvalues: (6,) its eigenvalues, ascending (small = a degenerate direction,
             e.g. along a corridor or in the plane of flat ground).
         engine: the engine that ran.
         num_source: source points registered (after the subset).
+        strain: (5,) map strain (:data:`~virtr.localize.deformation.STRAIN_NAMES`) in the
+            target frame estimated with the pose
+            (:mod:`virtr.localize.deformation`), or None when registered rigidly.
+        covariance: (6, 6) or, with a strain prior, (11, 11) posterior covariance of
+            (translation, rotation[, strain]) in the source frame (m^2, rad^2, 1): the scaled
+            information plus the priors, inverted; None when registered without a prior.
+        covariance_robust: (6, 6) cluster-robust ("sandwich") covariance of the pose from the
+            scan alone, m^2 / rad^2: ``H^-1 (sum_c g_c g_c^T) H^-1`` over 5 m cells of the
+            source, so residuals that agree within a cell (a map that is locally shifted or
+            bent, not noisy) count as one error, not as many independent ones; with a strain
+            prior the strain is marginalised. None when registered without a prior.
     """
 
     T_target_source: np.ndarray
@@ -174,6 +229,9 @@ class RegistrationResult:
     hessian_eigenvalues: np.ndarray
     engine: str = "point_to_plane"
     num_source: int = 0
+    strain: np.ndarray | None = None
+    covariance: np.ndarray | None = field(default=None, repr=False)
+    covariance_robust: np.ndarray | None = field(default=None, repr=False)
 
 
 def _robust_weight(r: np.ndarray, kernel: str, c: float) -> np.ndarray:
@@ -190,17 +248,35 @@ class _Linearization:
     num_matched: int
     num_paired: int
     rmse_m: float
+    weight_sum: float
+    """Sum of the pairs' range weights (= num_matched without range weighting)."""
+    score_outer: np.ndarray | None = None
+    """(P, P) sum over spatial clusters c of g_c g_c^T, g_c = sum_{i in c} w_i J_i r_i (only
+    when asked for: the meat of the cluster-robust covariance)."""
 
 
 def _linearize(
-    src: np.ndarray, target: RegistrationTarget, T: np.ndarray, stage: IcpStage, cfg
+    src: np.ndarray,
+    target: RegistrationTarget,
+    T: np.ndarray,
+    stage: IcpStage,
+    cfg,
+    strain: np.ndarray | None = None,
+    cluster_m: float | None = None,
 ) -> _Linearization:
     """Pairs, gates and the weighted normal equations at pose T (right perturbation).
 
-    Residual r = n . (T p - q) of source point p paired with target point q (normal n);
-    with ``T <- T exp(delta)``, d r / d rho = m = R^T n and d r / d phi = p x m.
+    Residual r = n . (q - t_q) of source point p paired with target point t_q (normal n), with
+    q = t + (I + E) R p (E the strain about the robot; zero when registering rigidly). With
+    ``T <- T exp(delta)``, d r / d rho = R^T n, d r / d phi = p x (R^T (I + E) n) and, for the
+    strain components (exx, eyy, exy, ezx, ezy), n_x p'_x, n_y p'_y, n_x p'_y + n_y p'_x,
+    n_z p'_x and n_z p'_y with p' = R p. Returns the (6, 6) or (11, 11) information and
+    gradient.
     """
     q = transform_points(T, src)
+    if strain is not None:
+        q_rel = q - T[:3, 3]  # R p
+        q = q + q_rel @ strain_matrix(strain).T
     idx, d2 = target.tree.batch_knn_search(q, 1, num_threads=cfg.num_threads)
     paired = np.flatnonzero(np.asarray(d2).reshape(-1) <= stage.pairing_distance_m**2)
     t = target.packed[np.asarray(idx).reshape(-1).view(np.int64)[paired]]  # (K, 7)
@@ -210,17 +286,42 @@ def _linearize(
     w = _robust_weight(r, cfg.robust_kernel, stage.robust_scale_m)
     if cfg.planarity_weight:
         w *= t[:, 6]
-    p = src[paired[ok]]
-    m = t[:, 3:6] @ T[:3, :3]
-    A = np.empty((len(r), 7))  # [J | r]
+    sel = paired[ok]
+    p = src[sel]
+    weight_sum = float(len(r))
+    if cfg.distance_scale_m is not None:
+        dw = np.exp(-0.5 * (p[:, 0] ** 2 + p[:, 1] ** 2) / cfg.distance_scale_m**2)
+        w *= dw
+        weight_sum = float(np.sum(dw))
+    n = t[:, 3:6]
+    m = n @ T[:3, :3]
+    mr = m if strain is None else (n + n @ strain_matrix(strain)) @ T[:3, :3]
+    npar = 6 if strain is None else 6 + NUM_STRAIN
+    A = np.empty((len(r), npar + 1))  # [J | r]
     A[:, :3] = m
-    A[:, 3] = p[:, 1] * m[:, 2] - p[:, 2] * m[:, 1]
-    A[:, 4] = p[:, 2] * m[:, 0] - p[:, 0] * m[:, 2]
-    A[:, 5] = p[:, 0] * m[:, 1] - p[:, 1] * m[:, 0]
-    A[:, 6] = r
+    A[:, 3] = p[:, 1] * mr[:, 2] - p[:, 2] * mr[:, 1]
+    A[:, 4] = p[:, 2] * mr[:, 0] - p[:, 0] * mr[:, 2]
+    A[:, 5] = p[:, 0] * mr[:, 1] - p[:, 1] * mr[:, 0]
+    if strain is not None:
+        pr = q_rel[sel]
+        A[:, 6] = n[:, 0] * pr[:, 0]
+        A[:, 7] = n[:, 1] * pr[:, 1]
+        A[:, 8] = n[:, 0] * pr[:, 1] + n[:, 1] * pr[:, 0]
+        A[:, 9] = n[:, 2] * pr[:, 0]
+        A[:, 10] = n[:, 2] * pr[:, 1]
+    A[:, npar] = r
     M = (A * w[:, None]).T @ A
     rmse = float(np.sqrt(np.mean(r * r))) if len(r) else float("inf")
-    return _Linearization(M[:6, :6], M[:6, 6], len(r), len(paired), rmse)
+    meat = None
+    if cluster_m is not None and len(r):
+        cell = np.floor(p[:, :2] / cluster_m).astype(np.int64)
+        _, c = np.unique(cell, axis=0, return_inverse=True)
+        g_c = np.zeros((int(c.max()) + 1, npar))
+        np.add.at(g_c, c.reshape(-1), A[:, :npar] * (w * r)[:, None])
+        meat = g_c.T @ g_c
+    return _Linearization(
+        M[:npar, :npar], M[:npar, npar], len(r), len(paired), rmse, weight_sum, meat
+    )
 
 
 def _solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
@@ -228,31 +329,77 @@ def _solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
     lam, V = np.linalg.eigh(H)
     keep = lam > max(lam[-1], 0.0) * 1e-9
     if not np.any(keep):
-        return np.zeros(6)
+        return np.zeros(len(g))
     Vk = V[:, keep]
     return -(Vk @ ((Vk.T @ g) / lam[keep]))
 
 
-def _point_to_plane(src, target, T, cfg) -> tuple[np.ndarray, bool, int, _Linearization]:
+def _data_scale(lin: _Linearization, prior: RegistrationPrior) -> float:
+    """Raw information x this = information in 1 / m^2 (residual variance, correlation)."""
+    sigma = max(lin.rmse_m, prior.residual_sigma_m)
+    return 1.0 / (sigma * sigma) * prior.effective_points / max(lin.weight_sum, 1e-9)
+
+
+def _with_prior(lin: _Linearization, prior: RegistrationPrior, xi: np.ndarray, e):
+    """Scaled information and gradient of the data plus the priors.
+
+    ``xi`` (6,) is the pose's offset from the initial guess (log, source frame), ``e`` the
+    current strain (or None when rigid).
+    """
+    k = _data_scale(lin, prior)
+    H, g = lin.H * k, lin.g * k
+    if prior.pose_information is not None:
+        H[:6, :6] += prior.pose_information
+        g[:6] += prior.pose_information @ xi
+    if prior.strain is not None:
+        H[6:, 6:] += prior.strain.information
+        g[6:] += prior.strain.information @ (e - prior.strain.mean)
+    return H, g
+
+
+def _point_to_plane(src, target, T, cfg, prior: RegistrationPrior | None = None):
     iterations = 0
     small = False
     lin = None
+    T0_inv = np.linalg.inv(T)
+    sp = None if prior is None else prior.strain
+    e = None if sp is None else np.array(sp.mean, dtype=np.float64)
     for stage in cfg.stages:
         small = False
         for _ in range(stage.max_iterations):
-            lin = _linearize(src, target, T, stage, cfg)
+            lin = _linearize(src, target, T, stage, cfg, e)
             iterations += 1
             if lin.num_matched < 6:
-                return T, False, iterations, lin
-            delta = _solve(lin.H, lin.g)
-            T = T @ exp(delta)
+                return T, False, iterations, lin, e
+            if prior is None:
+                delta = _solve(lin.H, lin.g)
+            else:
+                delta = _solve(*_with_prior(lin, prior, log(T0_inv @ T), e))
+                if e is not None:
+                    e = e + delta[6:]
+            T = T @ exp(delta[:6])
             if (
                 np.linalg.norm(delta[:3]) < cfg.translation_tol_m
-                and np.linalg.norm(delta[3:]) < cfg.rotation_tol_rad
+                and np.linalg.norm(delta[3:6]) < cfg.rotation_tol_rad
+                and (e is None or np.linalg.norm(delta[6:]) < cfg.strain_tol)
             ):
                 small = True
                 break
-    return T, small, iterations, lin
+    return T, small, iterations, lin, e
+
+
+ROBUST_CLUSTER_M = 5.0
+"""Cell size of the clusters of the cluster-robust covariance, metres."""
+
+
+def _cluster_robust(src, target, T, cfg, prior: RegistrationPrior, strain) -> np.ndarray:
+    """(6, 6) cluster-robust covariance of the pose at the solution (see RegistrationResult)."""
+    lin = _linearize(src, target, T, cfg.stages[-1], cfg, strain, cluster_m=ROBUST_CLUSTER_M)
+    H = lin.H.copy()
+    if prior.strain is not None:  # the strain's prior keeps it from trading freely with the pose
+        H[6:, 6:] += prior.strain.information / _data_scale(lin, prior)
+    Hi = np.linalg.pinv(H)
+    return (Hi @ lin.score_outer @ Hi)[:6, :6]
 
 
 def _small_gicp(src, target, T, cfg) -> tuple[np.ndarray, bool, int]:
@@ -293,6 +440,7 @@ def register(
     target: RegistrationTarget,
     T_target_source_init: np.ndarray,
     config: RegistrationConfig | None = None,
+    prior: RegistrationPrior | None = None,
 ) -> RegistrationResult:
     """Estimate the pose of a source cloud in a target map.
 
@@ -302,6 +450,9 @@ def register(
         target: the map, from :func:`make_target`.
         T_target_source_init: (4, 4) initial guess (the prior).
         config: engine and schedule (:class:`RegistrationConfig`).
+        prior: what is known of the pose and the map's strain before the scan
+            (:class:`RegistrationPrior`; point-to-plane engine only): the result is then the
+            maximum a posteriori pose (and strain) with its covariance.
 
     Returns:
         A :class:`RegistrationResult`; check ``converged`` and ``matched_ratio`` before use.
@@ -315,18 +466,27 @@ def register(
     if len(src) == 0 or not np.all(np.isfinite(src)):
         raise InputError("the source cloud is empty or has NaN/inf points; preprocess it first")
     T0 = validate_pose(T_target_source_init, "T_target_source_init").copy()
+    if prior is not None and cfg.engine != "point_to_plane":
+        raise ConfigError(
+            f"priors (map strain, odometry) are used by the point_to_plane engine only, not "
+            f"{cfg.engine!r}; use --engine point_to_plane or register without a prior"
+        )
     if cfg.engine == "point_to_plane" and len(src) > cfg.max_source_points:
         pick = np.random.default_rng(cfg.seed).choice(len(src), cfg.max_source_points, False)
         src = src[np.sort(pick)]
+    strain = cov = None
     if cfg.engine == "point_to_plane":
-        T, small, iterations, lin = _point_to_plane(src, target, T0, cfg)
+        T, small, iterations, lin, strain = _point_to_plane(src, target, T0, cfg, prior)
     else:
         T, small, iterations = _small_gicp(src, target, T0, cfg)
         lin = None
     if lin is None or cfg.engine != "point_to_plane":
         lin = _linearize(src, target, T, cfg.stages[-1], cfg)
-    k = max(lin.num_matched, 1)
-    H = lin.H / k
+    cov_robust = None
+    if prior is not None and lin.num_matched >= 6:
+        cov = np.linalg.pinv(_with_prior(lin, prior, log(np.linalg.inv(T0) @ T), strain)[0])
+        cov_robust = _cluster_robust(src, target, T, cfg, prior, strain)
+    H = lin.H[:6, :6] / max(lin.weight_sum, 1e-9) if lin.num_matched else lin.H[:6, :6]
     return RegistrationResult(
         T_target_source=T,
         converged=bool(small and lin.num_matched >= cfg.min_matched),
@@ -339,4 +499,7 @@ def register(
         hessian_eigenvalues=np.linalg.eigvalsh(H),
         engine=cfg.engine,
         num_source=len(src),
+        strain=strain,
+        covariance=cov,
+        covariance_robust=cov_robust,
     )

@@ -38,6 +38,7 @@ from virtr.core import path as P
 from virtr.core import se3
 from virtr.core.config import config_to_dict
 from virtr.core.errors import InputError, SimulationError
+from virtr.localize.deformation import band_coverage, strain_stretches
 from virtr.localize.pipeline import EstimatorConfig, RepeatEstimator
 from virtr.repeat.faults import NO_FAULTS, ScanFaults
 from virtr.repeat.record import (
@@ -170,10 +171,14 @@ def _figures(log: dict[str, np.ndarray], truth_xy: np.ndarray | None, wall_s: fl
         if "T_world_base_true" in log and len(stamps) > 1
         else 0.0,
     }
+    sig = log["sigma_lateral_m"].astype(np.float64)
+    out["sigma_lateral_median_m"] = float(np.nanmedian(sig)) if np.any(np.isfinite(sig)) else None
+    out["map_distortion"] = strain_stretches(log["arc_length_m"], log["strain_map"])
     if truth_xy is not None and "T_world_base_true" in log:
         lat = P.signed_lateral_distance(truth_xy, log["T_world_base_true"][:, :2, 3])
         out["true_lateral_rmse_m"] = float(np.sqrt(np.mean(lat**2)))
         out["true_lateral_max_m"] = float(np.abs(lat).max())
+        out["lateral_band95_coverage"] = band_coverage(lat, lat_est, sig)
     return out
 
 
@@ -277,6 +282,8 @@ def run_repeat(
                     arc_length_m=cmd.arc_length_m,
                     t_estimator_s=out.total_s,
                     t_control_s=cmd.solve_time_s,
+                    sigma_lateral_m=est.sigma_lateral_m,
+                    strain_map=est.strain_map,
                     T_world_base_true=pending.T_map_base_true,
                 )
                 if decision.stop:

@@ -43,6 +43,8 @@ LOG_FIELDS = {
     "arc_length_m": "(K,) float32 progress along the teach path",
     "t_estimator_s": "(K,) float32 computer time of odometry + localization, s",
     "t_control_s": "(K,) float32 computer time of the MPC, s",
+    "sigma_lateral_m": "(K,) float32 the estimator's own 1-sigma lateral uncertainty, m",
+    "strain_map": "(K, 5) float32 estimated map strain (exx, eyy, exy, ezx, ezy), map frame",
     "T_world_base_true": "(K, 4, 4) true robot pose in the twin's world (twin only)",
 }
 
@@ -83,6 +85,8 @@ class RunLog:
                 out[k] = np.asarray(vals, dtype=np.float64).reshape(-1, 4, 4)
             elif k == "cmd":
                 out[k] = np.asarray(vals, dtype=np.float32).reshape(-1, 2)
+            elif k == "strain_map":
+                out[k] = np.asarray(vals, dtype=np.float32).reshape(-1, 5)
             else:
                 out[k] = np.asarray(vals, dtype=dtypes.get(k, np.float32))
         return out

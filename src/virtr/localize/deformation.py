@@ -1,0 +1,213 @@
+"""Map deformation seen by localization: a planar strain of the map about the robot.
+
+A drone reconstruction is not metric everywhere: it is scaled, stretched and bent by a few
+per cent over tens of metres (``virtr reconstruct --backend model`` models it as a global scale
+plus a smooth drift). A live LiDAR scan is metric. Registering it rigidly to a stretched submap
+puts the robot off by ``strain x lever arm`` (1 % over 10 m is 10 cm), where the lever arm is
+the distance from the robot to the features that pin it. Near the robot the map's distortion is
+close to linear: ``q_map = t + (I + E) R p_base`` with ``E`` a small symmetric strain. With
+``E`` estimated jointly with the pose (about the robot, so the robot maps to ``t`` whatever
+``E`` is), the pose is that of the robot *in the map's own geometry*, which is what steering
+along a path taught in that map needs.
+
+The strain is the horizontal strain (``exx``, ``eyy``, ``exy`` of the target frame's xy plane;
+a map's vertical scale does not move the robot sideways) and the vertical shear (``ezx``,
+``ezy``: heights that drift across the site). It is weakly observed from one scan, so it
+gets a prior: a stationary Gauss-Markov process along the route, zero-mean (ties the scale
+to 1) and correlated over tens of metres (ties a submap's strain to its neighbours').
+:class:`StrainFilter` carries it from scan to scan in the map frame.
+
+Units: strain is dimensionless (0.01 = 1 %); frames: ``target`` is the submap vertex's frame,
+``map`` the teach map's.
+
+Example:
+    >>> import numpy as np
+    >>> f = StrainFilter(DeformationConfig())
+    >>> prior = f.prior_in(np.eye(4), travelled_m=0.0)
+    >>> prior.mean.tolist(), bool(np.allclose(prior.information, np.eye(5) / 0.03**2))
+    ([0.0, 0.0, 0.0, 0.0, 0.0], True)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from virtr.core.errors import ConfigError
+
+STRAIN_NAMES = ("exx", "eyy", "exy", "ezx", "ezy")
+"""Order of the strain vector: E = [[exx, exy, 0], [exy, eyy, 0], [ezx, ezy, 0]] (horizontal
+strain, and the vertical shear of a map whose heights drift across the site: its ground tilts
+while its walls stay vertical, which no rotation of the scan matches)."""
+NUM_STRAIN = len(STRAIN_NAMES)
+
+
+@dataclass(frozen=True)
+class DeformationConfig:
+    """How localization estimates the map's local strain (defaults: drone reconstructions)."""
+
+    strain_sigma: float = 0.03
+    """Standard deviation of each strain component about zero (ties the map's scale to 1: a
+    reconstruction georegistered to GPS is within a few per cent), dimensionless."""
+    correlation_length_m: float = 50.0
+    """Distance over which the strain decorrelates, metres (ties a submap's strain to its
+    neighbours'): the strain is a stationary Gauss-Markov process along the route, so the
+    prior after driving d metres keeps exp(-d / L) of the last estimate and its uncertainty
+    grows back towards ``strain_sigma``."""
+
+    def __post_init__(self) -> None:
+        for name in ("strain_sigma", "correlation_length_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"DeformationConfig.{name} must be finite and > 0, got {v}")
+
+
+@dataclass(frozen=True)
+class StrainPrior:
+    """A Gaussian prior on the strain for one registration (target frame).
+
+    Attributes:
+        mean: (5,) prior strain (:data:`STRAIN_NAMES`).
+        information: (5, 5) inverse covariance, 1 / strain^2.
+    """
+
+    mean: np.ndarray
+    information: np.ndarray
+
+
+def strain_matrix(strain: np.ndarray) -> np.ndarray:
+    """(3, 3) deformation gradient minus identity, E, of a (5,) strain vector (STRAIN_NAMES)."""
+    exx, eyy, exy, ezx, ezy = (float(v) for v in strain)
+    return np.array([[exx, exy, 0.0], [exy, eyy, 0.0], [ezx, ezy, 0.0]])
+
+
+def _strain_vector(E: np.ndarray) -> np.ndarray:
+    return np.array([E[0, 0], E[1, 1], 0.5 * (E[0, 1] + E[1, 0]), E[2, 0], E[2, 1]])
+
+
+def rotate_strain(yaw_rad: float) -> np.ndarray:
+    """(5, 5) linear map G taking a strain vector in frame b to frame a, with a = Rz(yaw) b.
+
+    ``E_a = R E_b R^T``; covariances transform as ``G P G^T``.
+    """
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    basis = np.eye(NUM_STRAIN)
+    return np.column_stack([_strain_vector(R @ strain_matrix(b) @ R.T) for b in basis])
+
+
+def heading_offset_rad(T_target_source: np.ndarray, strain: np.ndarray) -> float:
+    """Angle (rad, about z) from the robot's registered heading to the one to steer by.
+
+    The map carries the robot's forward direction ``R e_x`` to ``(I + E) R e_x``; the path
+    tangent is carried the same way, so the heading to steer by is that of the latter.
+    """
+    fwd = np.asarray(T_target_source, dtype=np.float64)[:3, 0]
+    v = fwd + strain_matrix(strain) @ fwd
+    return math.atan2(fwd[0] * v[1] - fwd[1] * v[0], fwd[0] * v[0] + fwd[1] * v[1])
+
+
+def turn_heading(T: np.ndarray, angle_rad: float) -> np.ndarray:
+    """(4, 4) copy of the pose ``T`` turned by ``angle_rad`` about its frame's z axis, in place."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    out = np.array(T, dtype=np.float64)
+    out[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ out[:3, :3]
+    return out
+
+
+class StrainFilter:
+    """The map's strain along the route, carried in the teach map's frame (module docstring).
+
+    Per registration: :meth:`prior_in` gives the prior in the submap's frame (the Gauss-Markov
+    prediction over the distance driven since the last call), and :meth:`update` takes back
+    the registration's posterior.
+    """
+
+    def __init__(self, config: DeformationConfig) -> None:
+        self.config = config
+        self.mean_map = np.zeros(NUM_STRAIN)
+        """(5,) strain estimate in the teach map's frame (:data:`STRAIN_NAMES`)."""
+        self.cov_map = np.eye(NUM_STRAIN) * config.strain_sigma**2
+        """(5, 5) its covariance."""
+
+    def prior_in(self, T_map_target: np.ndarray, travelled_m: float) -> StrainPrior:
+        """The prior for a registration in a target frame at ``T_map_target`` (4, 4).
+
+        Predicts the Gauss-Markov strain over ``travelled_m`` metres (>= 0) driven since the
+        last call; the prediction becomes the filter's state (so it keeps decaying while
+        registrations are refused).
+        """
+        c = self.config
+        a = math.exp(-max(float(travelled_m), 0.0) / c.correlation_length_m)
+        self.mean_map = a * self.mean_map
+        self.cov_map = a * a * self.cov_map + (1.0 - a * a) * c.strain_sigma**2 * np.eye(NUM_STRAIN)
+        G = rotate_strain(-_yaw(T_map_target))  # map -> target
+        return StrainPrior(G @ self.mean_map, np.linalg.inv(G @ self.cov_map @ G.T))
+
+    def update(self, T_map_target: np.ndarray, strain: np.ndarray, cov: np.ndarray) -> None:
+        """Take the posterior strain (5,) and covariance (5, 5) of a registration (target)."""
+        G = rotate_strain(_yaw(T_map_target))  # target -> map
+        self.mean_map = G @ np.asarray(strain, dtype=np.float64)
+        self.cov_map = G @ np.asarray(cov, dtype=np.float64) @ G.T
+
+
+def _yaw(T: np.ndarray) -> float:
+    return math.atan2(float(T[1, 0]), float(T[0, 0]))
+
+
+def strain_stretches(
+    arc_length_m: np.ndarray, strain_map: np.ndarray, stretch_m: float = 25.0
+) -> list[dict[str, float]]:
+    """The estimated map distortion per stretch of the route, for run summaries and reports.
+
+    Args:
+        arc_length_m: (K,) progress along the teach path at each scan, metres.
+        strain_map: (K, 5) strain estimates (:data:`STRAIN_NAMES`, teach map frame).
+        stretch_m: stretch length, metres.
+
+    Returns:
+        One dict per stretch driven: ``from_m``, ``to_m``, ``scale`` (the map's mean
+        horizontal scale against the world, 1 + (exx + eyy) / 2, median over the stretch),
+        ``strain_max`` (largest principal horizontal strain magnitude), ``shear_max``
+        (largest vertical shear magnitude), dimensionless.
+    """
+    s = np.asarray(arc_length_m, dtype=np.float64).reshape(-1)
+    e = np.asarray(strain_map, dtype=np.float64).reshape(-1, NUM_STRAIN)
+    out: list[dict[str, float]] = []
+    if len(s) == 0:
+        return out
+    k = np.floor(np.maximum(s, 0.0) / stretch_m).astype(np.int64)
+    for b in np.unique(k):
+        sel = e[k == b]
+        mean = 0.5 * (sel[:, 0] + sel[:, 1])
+        dev = np.hypot(0.5 * (sel[:, 0] - sel[:, 1]), sel[:, 2])
+        out.append(
+            {
+                "from_m": float(b * stretch_m),
+                "to_m": float((b + 1) * stretch_m),
+                "scale": float(1.0 + np.median(mean)),
+                "strain_max": float(np.max(np.abs(mean) + dev)),
+                "shear_max": float(np.max(np.hypot(sel[:, 3], sel[:, 4]))),
+            }
+        )
+    return out
+
+
+def band_coverage(
+    lateral_true_m: np.ndarray, lateral_est_m: np.ndarray, sigma_m: np.ndarray, z: float = 1.96
+) -> float | None:
+    """Share of scans whose true lateral error lies in the estimate's band (est +- z sigma).
+
+    The self-assessment check: with z = 1.96 (95 %) an honest estimator covers >= 90 % of
+    the route. Scans without a sigma (before the first localization) are left out; None when
+    none has one. All arrays (K,), metres, same sign convention.
+    """
+    t = np.asarray(lateral_true_m, dtype=np.float64).reshape(-1)
+    e = np.asarray(lateral_est_m, dtype=np.float64).reshape(-1)
+    sg = np.asarray(sigma_m, dtype=np.float64).reshape(-1)
+    ok = np.isfinite(sg)
+    if not np.any(ok):
+        return None
+    return float(np.mean(np.abs(t[ok] - e[ok]) <= z * sg[ok]))

@@ -1,0 +1,195 @@
+"""Deformation-aware registration: strain with the pose, priors, covariances, summaries."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from virtr.core import se3
+from virtr.core.errors import ConfigError
+from virtr.localize.deformation import (
+    DeformationConfig,
+    StrainFilter,
+    StrainPrior,
+    band_coverage,
+    heading_offset_rad,
+    rotate_strain,
+    strain_matrix,
+    strain_stretches,
+)
+from virtr.localize.preprocess import transform_points
+from virtr.localize.registration import (
+    RegistrationConfig,
+    RegistrationPrior,
+    make_target,
+    register,
+)
+
+
+def _street(seed: int = 0) -> np.ndarray:
+    """(N, 3) a seeded street scene in the world frame: ground, facades, cars, poles."""
+    rng = np.random.default_rng(seed)
+    g = np.mgrid[-30:30:0.5, -30:30:0.5].reshape(2, -1).T
+    parts = [np.column_stack([g, np.zeros(len(g))])]
+    for x0, y0, lx, ly in [(-25, 8, 30, 0), (5, 10, 20, 0), (-20, -9, 25, 0), (12, -12, 0, 10)]:
+        t = np.linspace(0, 1, int(max(lx, ly) / 0.3))
+        z = np.arange(0.0, 4.0, 0.3)
+        xx = (x0 + t * lx)[:, None] + 0 * z
+        yy = (y0 + t * ly)[:, None] + 0 * z
+        parts.append(np.column_stack([xx.ravel(), yy.ravel(), (0 * t[:, None] + z).ravel()]))
+    for cx, cy in rng.uniform([-25, -6], [25, 6], size=(8, 2)):  # cars: boxes 4 x 1.8 x 1.5
+        u = np.mgrid[0:4:0.3, 0:1.5:0.3].reshape(2, -1).T
+        for side in (0.0, 1.8):
+            parts.append(np.column_stack([cx + u[:, 0], cy + side + 0 * u[:, 0], u[:, 1]]))
+        v = np.mgrid[0:1.8:0.3, 0:1.5:0.3].reshape(2, -1).T
+        for end in (0.0, 4.0):
+            parts.append(np.column_stack([cx + end + 0 * v[:, 0], cy + v[:, 0], v[:, 1]]))
+    for px, py in rng.uniform(-20, 20, size=(10, 2)):  # poles
+        a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        z = np.arange(0, 5, 0.3)
+        parts.append(
+            np.column_stack(
+                [
+                    np.repeat(px + 0.15 * np.cos(a), len(z)),
+                    np.repeat(py + 0.15 * np.sin(a), len(z)),
+                    np.tile(z, len(a)),
+                ]
+            )
+        )
+    return np.concatenate(parts)
+
+
+def _strained_case(E: np.ndarray, seed: int = 0):
+    """A metric scan at a robot pose and a map stretched by E about a far centre."""
+    world = _street(seed)
+    T_world_base = se3.pose_from_xyz_yaw(2.0, -1.0, 0.0, 0.3)
+    centre = np.array([-20.0, 15.0, 0.0])
+
+    def f(p: np.ndarray) -> np.ndarray:
+        return centre + (p - centre) @ (np.eye(3) + E).T
+
+    local = transform_points(se3.inverse(T_world_base), world)
+    scan = local[np.linalg.norm(local[:, :2], axis=1) < 25.0]
+    scan = scan + np.random.default_rng(seed + 1).normal(0, 0.01, scan.shape)
+    target = make_target(f(world))
+    robot_in_map = f(T_world_base[:3, 3][None])[0]
+    return scan, target, T_world_base, robot_in_map
+
+
+E_TRUE = strain_matrix([0.02, -0.015, 0.008, 0.0, 0.0])
+
+
+def test_strain_with_the_pose_removes_the_lever_arm_error() -> None:
+    scan, target, T0, robot_map = _strained_case(E_TRUE)
+    cfg = RegistrationConfig(max_source_points=3000)
+    rigid = register(scan, target, T0, cfg)
+    prior = RegistrationPrior(strain=StrainPrior(np.zeros(5), np.eye(5) / 0.05**2))
+    de = register(scan, target, T0, cfg, prior=prior)
+    err_rigid = np.linalg.norm(rigid.T_target_source[:2, 3] - robot_map[:2])
+    err_de = np.linalg.norm(de.T_target_source[:2, 3] - robot_map[:2])
+    assert err_rigid > 0.08  # a 2 % strain over ~20 m of lever arm
+    assert err_de < 0.015
+    # the strain is found in the target (map) frame, to a few tenths of a per cent
+    np.testing.assert_allclose(de.strain[:3], [0.02, -0.015, 0.008], atol=0.003)
+    assert de.covariance.shape == (11, 11) and de.covariance_robust.shape == (6, 6)
+    assert np.all(np.diag(de.covariance) > 0)
+
+
+def test_rigid_map_gives_zero_strain_and_same_pose() -> None:
+    scan, target, T0, robot_map = _strained_case(np.zeros((3, 3)))
+    cfg = RegistrationConfig(max_source_points=2000)
+    prior = RegistrationPrior(strain=StrainPrior(np.zeros(5), np.eye(5) / 0.03**2))
+    de = register(scan, target, T0, cfg, prior=prior)
+    assert np.abs(de.strain).max() < 1e-3
+    assert np.linalg.norm(de.T_target_source[:3, 3] - robot_map) < 0.01
+
+
+def test_pose_prior_is_weighed_against_the_scan() -> None:
+    g = np.mgrid[-5:5:0.25, -5:5:0.25].reshape(2, -1).T
+    floor = np.c_[g, 0 * g[:, 0]]
+    wall = np.c_[g[:, :1], 0 * g[:, 0] + 5, g[:, 1:] + 5]
+    room = np.concatenate([floor, wall, wall[:, [1, 0, 2]]])
+    target = make_target(room)
+    T = np.eye(4)
+    T[:3, 3] = (0.2, -0.1, 0.05)
+    cfg = RegistrationConfig()
+    free = register(room - T[:3, 3], target, np.eye(4), cfg, prior=RegistrationPrior())
+    strong = register(room - T[:3, 3], target, np.eye(4), cfg, RegistrationPrior(np.eye(6) * 1e8))
+    mid = register(room - T[:3, 3], target, np.eye(4), cfg, RegistrationPrior(np.eye(6) * 1e4))
+    np.testing.assert_allclose(free.T_target_source[:3, 3], T[:3, 3], atol=1e-3)
+    assert np.abs(strong.T_target_source[:3, 3]).max() < 1e-3  # the prior wins
+    d = mid.T_target_source[:3, 3]
+    assert 0.01 < np.linalg.norm(d) < np.linalg.norm(T[:3, 3]) - 0.01  # in between
+    # the posterior is tighter than the scan alone
+    assert strong.covariance[0, 0] < free.covariance[0, 0]
+
+
+def test_priors_refuse_small_gicp_engines_and_bad_values() -> None:
+    pts = np.random.default_rng(0).normal(size=(200, 3))
+    with pytest.raises(ConfigError, match="point_to_plane"):
+        register(
+            pts,
+            make_target(pts),
+            np.eye(4),
+            RegistrationConfig(engine="gicp"),
+            prior=RegistrationPrior(),
+        )
+    with pytest.raises(ConfigError):
+        RegistrationPrior(residual_sigma_m=0.0)
+    with pytest.raises(ConfigError):
+        DeformationConfig(correlation_length_m=-1.0)
+    with pytest.raises(ConfigError):
+        RegistrationConfig(distance_scale_m=0.0)
+
+
+def test_rotate_strain_matches_the_tensor_rotation() -> None:
+    e_b = np.array([0.01, -0.02, 0.005, 0.003, -0.004])
+    for yaw in (0.0, 0.4, -2.0, math.pi / 2):
+        c, s = math.cos(yaw), math.sin(yaw)
+        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+        E_a = R @ strain_matrix(e_b) @ R.T
+        e_a = rotate_strain(yaw) @ e_b
+        np.testing.assert_allclose(strain_matrix(e_a), E_a, atol=1e-12)
+        np.testing.assert_allclose(rotate_strain(-yaw) @ e_a, e_b, atol=1e-12)
+
+
+def test_strain_filter_decays_to_its_stationary_prior() -> None:
+    f = StrainFilter(DeformationConfig(strain_sigma=0.03, correlation_length_m=50.0))
+    f.update(np.eye(4), np.array([0.02, 0, 0, 0, 0]), np.eye(5) * 1e-8)
+    p = f.prior_in(np.eye(4), travelled_m=50.0)
+    assert p.mean[0] == pytest.approx(0.02 * math.exp(-1.0), rel=1e-9)
+    var = np.linalg.inv(p.information)[0, 0]
+    assert var == pytest.approx(1e-8 * math.exp(-2) + (1 - math.exp(-2)) * 0.03**2, rel=1e-6)
+    # in a submap frame turned by 90 degrees exx becomes eyy
+    p90 = f.prior_in(se3.pose_from_xyz_yaw(0, 0, 0, math.pi / 2), travelled_m=0.0)
+    assert p90.mean[1] == pytest.approx(p.mean[0], abs=1e-12)
+
+
+def test_heading_offset_follows_the_shear() -> None:
+    T = np.eye(4)
+    assert heading_offset_rad(T, np.array([0.01, 0.0, 0.02, 0, 0])) == pytest.approx(
+        math.atan2(0.02, 1.01), abs=1e-12
+    )
+    assert heading_offset_rad(T, np.zeros(5)) == 0.0
+
+
+def test_strain_stretches_and_band_coverage() -> None:
+    s = np.linspace(0, 49.9, 500)
+    e = np.zeros((500, 5))
+    e[s >= 25, 0] = e[s >= 25, 1] = 0.01
+    rows = strain_stretches(s, e, 25.0)
+    assert [r["from_m"] for r in rows] == [0.0, 25.0]
+    assert rows[0]["scale"] == pytest.approx(1.0) and rows[1]["scale"] == pytest.approx(1.01)
+    true = np.array([0.0, 0.1, 0.2, 0.3])
+    est = np.zeros(4)
+    sig = np.array([np.nan, 0.1, 0.1, 0.1])  # 1.96 sigma = 0.196: covers 0.1 only
+    assert band_coverage(true, est, sig) == pytest.approx(1 / 3)
+    assert band_coverage(true, est, np.full(4, np.nan)) is None
+
+
+def test_adjoint_moves_a_perturbation_across_a_pose() -> None:
+    T = se3.exp(np.array([0.3, -0.2, 0.1, 0.2, 0.1, -0.3]))
+    xi = np.array([0.01, 0.02, -0.01, 0.005, -0.003, 0.002])
+    np.testing.assert_allclose(T @ se3.exp(xi), se3.exp(se3.adjoint(T) @ xi) @ T, atol=1e-12)
