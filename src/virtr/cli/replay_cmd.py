@@ -7,6 +7,29 @@ from pathlib import Path
 
 from virtr.cli.common import positive_float, write_summary
 
+SPLITS = ("every", "time", "pass")
+"""virtr.repeat.replay.SPLITS, spelled out so that ``virtr --help`` does not import it."""
+
+
+def _at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"{text!r} must be >= {low}")
+        return v
+
+    return parse
+
+
+def _fraction(text: str) -> float:
+    v = positive_float(text)
+    if not v < 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be between 0 and 1 (a share)")
+    return v
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``replay`` to the top-level parser."""
@@ -14,11 +37,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "replay",
         help="run odometry + localization on recorded scans: map from part, localize the rest",
         description=(
-            "Teach and repeat on real data: every Nth scan teaches (LiDAR odometry -> map -> "
-            "teach map with submaps), the other scans are localized against that map with the "
-            "same estimator the robot runs. With reference poses the estimates are compared "
-            "with them (median / 95th percentile). Writes OUT/graph.sqlite, OUT/teach_map.ply, "
-            "OUT/repeat_estimates.tum and OUT/summary.json."
+            "Teach and repeat on real data: part of the scans teaches (LiDAR odometry -> map -> "
+            "teach map with submaps) - every Nth scan (--split every), the first part of the "
+            "recording (--split time) or its first pass (--split pass) - and the other scans "
+            "are localized against that map with the same estimator the robot runs. A scan "
+            "the odometry refuses is skipped and counted (only --max-refusals in a row stop "
+            "the replay); a refused scan is retried from turned yaw priors (sharp turns). With "
+            "reference poses the estimates are compared with them (median / 95th percentile). "
+            "Writes OUT/graph.sqlite, OUT/teach_map.ply, OUT/repeat_estimates.tum and "
+            "OUT/summary.json."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -33,7 +60,42 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="reference poses of the scans: 4-rows-per-pose CSV (BALM/HBA) or TUM (.tum/.txt)",
     )
     p.add_argument("--rate", type=positive_float, default=10.0, help="scan rate without stamps, Hz")
-    p.add_argument("--teach-every", type=int, default=2, help="every Nth scan teaches")
+    p.add_argument(
+        "--split",
+        choices=SPLITS,
+        default="every",
+        help="which scans teach: every Nth (--teach-every), the first part of the recording's "
+        "duration (--teach-fraction), or the first pass (until the path is back within "
+        "--pass-radius of its start); the others repeat",
+    )
+    p.add_argument(
+        "--teach-every",
+        type=_at_least(2),
+        default=2,
+        help="--split every: every Nth scan teaches (N >= 2; 2 on a 2 Hz recording teaches at "
+        "1 Hz)",
+    )
+    p.add_argument(
+        "--teach-fraction",
+        type=_fraction,
+        default=0.5,
+        help="--split time: share of the recording's duration that teaches, 0-1 (the scans "
+        "at their recorded rate)",
+    )
+    p.add_argument(
+        "--pass-radius",
+        type=positive_float,
+        default=2.0,
+        help="--split pass: the first pass ends where the path is back within this distance "
+        "of its start, after leaving it by twice that, m",
+    )
+    p.add_argument(
+        "--max-refusals",
+        type=_at_least(0),
+        default=5,
+        help="scans in a row the odometry may refuse (each skipped and counted) before the "
+        "replay stops, count",
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=run_replay_cmd)
 
@@ -85,7 +147,13 @@ def run_replay_cmd(args: argparse.Namespace) -> int:
         scans,
         args.out,
         reference_T_world_base=ref,
-        config=ReplayConfig(teach_every=args.teach_every),
+        config=ReplayConfig(
+            split=args.split,
+            teach_every=args.teach_every,
+            teach_fraction=args.teach_fraction,
+            pass_radius_m=args.pass_radius,
+            max_refused_in_a_row=args.max_refusals,
+        ),
     )
     write_tum(
         args.out / "repeat_estimates.tum", TeachPath(res.repeat_stamps_ns, res.T_map_base_repeat)
@@ -93,9 +161,16 @@ def run_replay_cmd(args: argparse.Namespace) -> int:
     write_summary(args.out, "replay", res.figures)
     f = res.figures
     msg = (
-        f"replay: {f['teach_scans']} teach scans ({f['teach_length_m']:.1f} m), "
+        f"replay ({f['split']}): {f['teach_scans']} teach scans ({f['teach_length_m']:.1f} m), "
         f"{f['repeat_scans']} localized, {f['localized_fraction'] * 100:.0f} % accepted"
     )
+    for part, key, by in (
+        ("teach", "teach_refused", "teach_refused_by_reason"),
+        ("repeat", "repeat_odometry_refused", "repeat_refused_by_reason"),
+    ):
+        if f[key]:
+            why = ", ".join(f"{k} {v}" for k, v in f[by].items())
+            msg += f"; {part} odometry refused {f[key]} scans ({why}), skipped"
     if "translation_error_m_median" in f:
         msg += (
             f"; error vs reference: median {f['translation_error_m_median'] * 100:.1f} cm, "

@@ -8,30 +8,41 @@ point-to-plane ICP):
    else with the constant-velocity model;
 3. deskew and preprocess the sweep (crop, body removal, voxel, cap) into base_link;
 4. register it to the local map, starting from the prediction (then, if that fails, from
-   slower-motion priors); with a wheel prior, correct only the directions the sweep observes
-   (:mod:`virtr.localize.degeneracy`: on flat ground z, roll, pitch) and keep the wheel
-   odometry in the others;
+   slower-motion priors, then, with ``yaw_search_deg``, from the prediction turned by each
+   of several yaw offsets: a sharp turn a low scan rate left unpredicted); with a wheel
+   prior, correct only the directions the sweep observes (:mod:`virtr.localize.degeneracy`:
+   on flat ground z, roll, pitch) and keep the wheel odometry in the others;
 5. update the local map with the registered sweep;
 6. update the velocity model (on its first estimate, restart the map from this sweep deskewed
    with it: the sweeps before could not be deskewed).
 
-A sweep that fails any check returns ``ok=False``, the reason and the constant-velocity
-prediction as its pose, and never touches the map or the velocity model: the caller must not
-drive on silently, it decides what to do with a prediction. Frames: odom (the first sweep's
-base_link unless told otherwise), base_link, lidar. Units: m, s, rad; stamps in ns.
+A sweep that fails any check returns ``ok=False``, the reason (a :class:`Refusal` and a
+message) and the constant-velocity prediction as its pose, and never touches the map or the
+velocity model: the caller must not drive on silently, it decides what to do with a
+prediction. Frames: odom (the first sweep's base_link unless told otherwise), base_link,
+lidar. Units: m, s, rad; stamps in ns.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from enum import StrEnum
 
 import numpy as np
 
 from virtr.core.errors import ConfigError, InputError
-from virtr.core.se3 import exp, inverse, log, validate_pose
+from virtr.core.se3 import (
+    exp,
+    inverse,
+    log,
+    pose_from_xyz_yaw,
+    rotation_angle,
+    validate_pose,
+)
 from virtr.localize.degeneracy import DegeneracyConfig, register_observed
 from virtr.localize.preprocess import (
     Cloud,
@@ -43,6 +54,37 @@ from virtr.localize.preprocess import (
 from virtr.localize.registration import RegistrationConfig, RegistrationResult, register
 from virtr.localize.voxel_map import VoxelMap, VoxelMapConfig
 from virtr.localize.wheel_prior import WheelTrack
+
+_SAME_FIT_INLIER_RATIO = 0.02
+"""Accepted registrations from different priors whose inlier ratios differ by less than this
+are taken for the same minimum (the earlier prior's is kept)."""
+
+
+class Refusal(StrEnum):
+    """Why the odometry did not use a sweep (:attr:`OdometryResult.refusal`).
+
+    Example:
+        >>> Refusal("wrong_minimum") is Refusal.WRONG_MINIMUM
+        True
+    """
+
+    BAD_STAMP = "bad_stamp"
+    """The stamp is not after the previous sweep's (duplicate or backwards)."""
+    GAP = "gap"
+    """Too long since the previous sweep (``max_gap_periods``)."""
+    EMPTY = "empty"
+    """No returns."""
+    TOO_FEW_POINTS = "too_few_points"
+    """Fewer than ``min_points`` after preprocessing."""
+    NOT_CONVERGED = "not_converged"
+    """The registration did not converge."""
+    FEW_MATCHES = "few_matches"
+    """Too small a share of the sweep paired with the map (``min_matched_ratio``)."""
+    FEW_INLIERS = "few_inliers"
+    """Too small a share passed both gates (``min_inlier_ratio``)."""
+    WRONG_MINIMUM = "wrong_minimum"
+    """Residual or inlier ratio far from the recent accepted ones (``max_rmse_ratio``,
+    ``min_inlier_fraction_of_recent``)."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +136,15 @@ class OdometryConfig:
     """When the registration from the constant-velocity prediction is not accepted, retry
     from the prediction without its rotation, then from the last pose (swinging, hand-held
     or low-rate sensors, where the turn rate flips between sweeps)."""
+    yaw_search_deg: tuple[float, ...] = ()
+    """When no prior above gives an accepted registration, retry from the constant-velocity
+    prediction and the no-turn prior, each turned about base_link's z by these yaw offsets
+    (degrees), the smallest magnitude first (+a and -a together), and keep the first accepted
+    one (within a magnitude, the one with the most inliers; same acceptance checks). Only a
+    refused sweep pays for it, at most two registrations per offset; but the first three
+    registered sweeps (no recent residuals yet to tell a wrong minimum by) try every prior and
+    keep the best. Empty: off (the twin's 10 Hz robot never turns 15 degrees between sweeps;
+    hand-held scans at 1-2 Hz turn up to 40)."""
 
     def __post_init__(self) -> None:
         if not self.scan_period_s > 0 or not self.max_gap_periods >= 1.0:
@@ -105,6 +156,11 @@ class OdometryConfig:
             raise ConfigError("max_rmse_ratio must be > 1 and rmse_history >= 1")
         if not 0.0 <= self.min_inlier_fraction_of_recent <= 1.0:
             raise ConfigError("min_inlier_fraction_of_recent must be in [0, 1]")
+        if not all(math.isfinite(a) and 0.0 < abs(a) <= 180.0 for a in self.yaw_search_deg):
+            raise ConfigError(
+                "yaw_search_deg must hold non-zero offsets within +-180 degrees, got "
+                f"{self.yaw_search_deg}"
+            )
 
     def with_period_of(
         self, stamps_ns: Sequence[int] | np.ndarray, default_s: float | None = None
@@ -135,7 +191,7 @@ class OdometryResult:
         T_odom_base: (4, 4) pose of base_link at the sweep's stamp in the odom frame: the
             registered pose when ``ok``, else the constant-velocity prediction.
         ok: the sweep was registered and used.
-        reason: why not (empty when ``ok``).
+        reason: why not, in words (empty when ``ok``).
         registration: the scan-to-map :class:`RegistrationResult`, or None (not registered).
         cloud: the deskewed, preprocessed sweep in base_link (reuse it for localization), or
             None when it never got that far.
@@ -143,6 +199,10 @@ class OdometryResult:
         twist_base: (6,) body twist ``(v [m/s], w [rad/s])`` of the velocity model after it.
         num_nonfinite: NaN/inf returns dropped from the sweep.
         timing_s: seconds of computer time per stage run (preprocess, register, map_update, total)
+        refusal: why not, typed (None when ``ok``).
+        prior: the initial guess of the accepted registration: ``prediction``, ``no_turn``,
+            ``last_pose`` or a yaw-search one such as ``yaw-30``; empty when the sweep was not
+            registered (the first, or refused).
     """
 
     T_odom_base: np.ndarray
@@ -154,6 +214,8 @@ class OdometryResult:
     twist_base: np.ndarray
     num_nonfinite: int = 0
     timing_s: dict[str, float] = field(default_factory=dict)
+    refusal: Refusal | None = None
+    prior: str = ""
 
 
 class LidarOdometry:
@@ -266,16 +328,16 @@ class LidarOdometry:
         T_pred = self.predict(stamp)
         if self._received_ns is not None and stamp <= self._received_ns:
             why = f"stamp {stamp} ns is not after the previous sweep's ({self._received_ns} ns)"
-            return self._reject(
-                self.T_odom_base, stamp, f"duplicate or backwards stamp: {why}", clock
-            )
+            why = f"duplicate or backwards stamp: {why}"
+            return self._reject(self.T_odom_base, stamp, Refusal.BAD_STAMP, why, clock)
         gap_s = None if self._received_ns is None else (stamp - self._received_ns) * 1e-9
         self._received_ns = stamp
         if gap_s is not None and gap_s > cfg.max_gap_periods * cfg.scan_period_s:
             why = f"{gap_s:.3f} s since the previous sweep (> {cfg.max_gap_periods:g} periods)"
-            return self._reject(T_pred, stamp, f"gap in the sweeps: {why}; pose predicted", clock)
+            why = f"gap in the sweeps: {why}; pose predicted"
+            return self._reject(T_pred, stamp, Refusal.GAP, why, clock)
         if len(pts) == 0:
-            return self._reject(T_pred, stamp, "empty sweep; pose predicted", clock)
+            return self._reject(T_pred, stamp, Refusal.EMPTY, "empty sweep; pose predicted", clock)
 
         # 2.-3. Predict at the middle of the sweep (registering a sweep deskewed to its middle
         #    halves the pose error an error in the velocity causes), deskew and preprocess.
@@ -291,21 +353,23 @@ class LidarOdometry:
                 f"only {cloud.num_points} points after cleaning ({cloud.num_nonfinite} NaN/inf "
                 f"of {cloud.num_input}), need {cfg.min_points}; pose predicted"
             )
-            return self._reject(T_pred, stamp, why, clock, cloud, tau=tau)
+            return self._reject(T_pred, stamp, Refusal.TOO_FEW_POINTS, why, clock, cloud, tau=tau)
 
         # 4. Register to the local map (the first sweep starts it), from the prediction, then
-        #    (if that fails) from slower-motion priors.
+        #    (if that fails) from slower-motion priors, then from turned ones.
         target = self.map.target()
         result = None
+        prior = ""
         T = T_pred
         if target is not None:
-            result, why = self._register(cloud, target, t_ref, T_pred)
-            if why is not None:
+            result, prior, refused = self._register(cloud, target, t_ref, T_pred)
+            if refused is not None:
                 clock.lap("register")
-                if "wrong minimum" in why:
+                kind, why = refused
+                if kind is Refusal.WRONG_MINIMUM:
                     self._relative_refusals += 1
                 why = f"registration not accepted: {why}; pose predicted"
-                return self._reject(T_pred, stamp, why, clock, cloud, result, tau)
+                return self._reject(T_pred, stamp, kind, why, clock, cloud, result, tau)
             T = result.T_target_source
             if self._relative_refusals >= cfg.rebaseline_after:
                 self._history.clear()  # accepted on absolute checks only: a new baseline
@@ -336,7 +400,16 @@ class LidarOdometry:
         self._T_stamp = T_stamp.copy()
         twist = self._twist.copy()
         return OdometryResult(
-            T_stamp, True, "", result, cloud, stamp, twist, cloud.num_nonfinite, clock.done()
+            T_stamp,
+            True,
+            "",
+            result,
+            cloud,
+            stamp,
+            twist,
+            cloud.num_nonfinite,
+            clock.done(),
+            prior=prior,
         )
 
     def _at_stamp(self, T_ref: np.ndarray, cloud: Cloud, tau: float) -> tuple[np.ndarray, Cloud]:
@@ -362,63 +435,107 @@ class LidarOdometry:
         points = transform_points(T_odom_base, cloud.points_m)
         self.map.update(points, T_odom_base[:3, 3], normals, planarity)
 
-    def _register(self, cloud, target, t_ref: int, T_pred: np.ndarray):
-        """(result, None) from the prediction if acceptable; else the acceptable result with
-        the most inliers from the fallback priors; else (last result, why not)."""
+    def _register(
+        self, cloud, target, t_ref: int, T_pred: np.ndarray
+    ) -> tuple[RegistrationResult, str, tuple[Refusal, str] | None]:
+        """(result, its prior's name, None) from the first group of priors
+        (:meth:`_prior_groups`) that gives an acceptable result, the one with the most inliers
+        in that group; else (a refused result, "", (refusal, why) of the prediction's).
+
+        With the yaw search on, a sweep registered before the relative checks have a history
+        (the first three) tries every group and keeps the best acceptable result: without
+        recent residuals to compare with, a wrong minimum from a badly turned prior passes the
+        absolute checks (on BALM turned 33 degrees: 1.5 m off, inlier ratio 0.72 against 0.94).
+        """
         cfg = self.config.registration
         if self._wheel_step(t_ref) is not None:  # wheel prior: correct what the sweep observes
             first = register_observed(cloud, target, T_pred, cfg, self.config.degeneracy).result
-            return first, self._why_not_accepted(first)
-        first = register(cloud, target, T_pred, cfg)
-        why = self._why_not_accepted(first)
-        if why is None:
-            return first, None
-        tries = [register(cloud, target, T0, cfg) for T0 in self._priors(t_ref, T_pred)[1:]]
-        good = [r for r in tries if self._why_not_accepted(r) is None]
-        if good:
-            return max(good, key=lambda r: (r.inlier_ratio, -r.rmse_m)), None
-        return (tries[-1] if tries else first), why
+            why = self._why_not_accepted(first)
+            return first, "" if why is not None else "prediction", why
+        every_group = bool(self.config.yaw_search_deg) and len(self._history) < 3
+        picks: list[tuple[str, RegistrationResult]] = []  # per group, its best accepted one
+        why_pred = None
+        for k, group in enumerate(self._prior_groups(t_ref, T_pred)):
+            tries = [(name, register(cloud, target, T0, cfg)) for name, T0 in group]
+            verdicts = [self._why_not_accepted(r) for _, r in tries]
+            why_pred = verdicts[0] if k == 0 else why_pred
+            good = [nr for nr, why in zip(tries, verdicts, strict=True) if why is None]
+            if good:
+                picks.append(max(good, key=lambda nr: (nr[1].inlier_ratio, -nr[1].rmse_m)))
+                if not every_group:
+                    break
+        if picks:  # a later group's only if it fits clearly better, not the same minimum
+            top = max(r.inlier_ratio for _, r in picks) - _SAME_FIT_INLIER_RATIO
+            name, best = next((name, r) for name, r in picks if r.inlier_ratio >= top)
+            return best, name, None
+        assert why_pred is not None
+        return tries[-1][1], "", why_pred
 
-    def _why_not_accepted(self, res: RegistrationResult) -> str | None:
-        """Why a scan-to-map registration must not be used, or None."""
+    def _why_not_accepted(self, res: RegistrationResult) -> tuple[Refusal, str] | None:
+        """Why a scan-to-map registration must not be used (kind, words), or None."""
         cfg = self.config
         if not res.converged:
-            return (
+            return Refusal.NOT_CONVERGED, (
                 f"registration did not converge ({res.iterations} iterations; smallest Hessian "
                 f"eigenvalue {float(res.hessian_eigenvalues[0]):.2g}, small in a feature-poor "
                 "scene)"
             )
         if res.matched_ratio < cfg.min_matched_ratio:
-            return f"matched ratio {res.matched_ratio:.2f} < {cfg.min_matched_ratio:.2f}"
+            why = f"matched ratio {res.matched_ratio:.2f} < {cfg.min_matched_ratio:.2f}"
+            return Refusal.FEW_MATCHES, why
         if res.inlier_ratio < cfg.min_inlier_ratio:
-            return f"inlier ratio {res.inlier_ratio:.2f} < {cfg.min_inlier_ratio:.2f}"
+            why = f"inlier ratio {res.inlier_ratio:.2f} < {cfg.min_inlier_ratio:.2f}"
+            return Refusal.FEW_INLIERS, why
         if len(self._history) >= 3 and self._relative_refusals < cfg.rebaseline_after:
             rmse, inliers = np.median(np.asarray(self._history), axis=0)
             if res.rmse_m > cfg.max_rmse_ratio * rmse:
-                return (
+                return Refusal.WRONG_MINIMUM, (
                     f"residual {res.rmse_m:.3f} m > {cfg.max_rmse_ratio:g} x the recent "
                     f"{rmse:.3f} m (a wrong minimum)"
                 )
             if res.inlier_ratio < cfg.min_inlier_fraction_of_recent * inliers:
-                return (
+                return Refusal.WRONG_MINIMUM, (
                     f"inlier ratio {res.inlier_ratio:.2f} < {cfg.min_inlier_fraction_of_recent:g}"
                     f" x the recent {inliers:.2f} (a wrong minimum)"
                 )
         return None
 
-    def _priors(self, stamp: int, T_pred: np.ndarray) -> list[np.ndarray]:
-        """Initial guesses in order: constant velocity, then (with ``fallback_priors``) the
-        constant translation rate without turning, then no motion at all."""
-        if not self.config.fallback_priors or self._t_ns is None:
-            return [T_pred]
+    def _prior_groups(self, stamp: int, T_pred: np.ndarray) -> list[list[tuple[str, np.ndarray]]]:
+        """Named initial guesses in groups, tried in order: the constant-velocity prediction;
+        (with ``fallback_priors``) the constant translation rate without turning and no motion
+        at all; (with ``yaw_search_deg``) the prediction and the no-turn prior turned about
+        base_link's z, one group per offset magnitude (+a and -a together) from the smallest,
+        leaving out a guess within half the smallest offset of one tried before."""
+        groups = [[("prediction", T_pred)]]
+        if self._t_ns is None:
+            return groups
+        cfg = self.config
         dt = (stamp - self._t_ns) * 1e-9
         no_turn = self._T @ exp(np.concatenate([self._twist[:3] * dt, np.zeros(3)]))
-        return [T_pred, no_turn, self._T.copy()]
+        if cfg.fallback_priors:
+            groups.append([("no_turn", no_turn), ("last_pose", self._T.copy())])
+        if not cfg.yaw_search_deg:
+            return groups
+        sizes = sorted({abs(a) for a in cfg.yaw_search_deg})
+        tried = [T_pred, no_turn]
+        centres = (("yaw", T_pred), ("no_turn_yaw", no_turn))
+        for size in sizes:
+            group = []
+            for name, C in centres:
+                for a in (a for a in cfg.yaw_search_deg if abs(a) == size):
+                    T0 = C @ pose_from_xyz_yaw(0.0, 0.0, 0.0, math.radians(a))
+                    turns = [rotation_angle(inverse(T)[:3, :3] @ T0[:3, :3]) for T in tried]
+                    if min(turns) >= math.radians(sizes[0] / 2):
+                        group.append((f"{name}{a:+g}", T0))
+                        tried.append(T0)
+            groups.append(group)
+        return groups
 
     def _reject(
         self,
         T_pred: np.ndarray,
         stamp: int,
+        refusal: Refusal,
         reason: str,
         clock: _Stopwatch,
         cloud: Cloud | None = None,
@@ -429,7 +546,7 @@ class LidarOdometry:
         T_pred, cloud = self._at_stamp(T_pred, cloud, tau) if cloud is not None else (T_pred, None)
         twist = self._twist.copy()
         return OdometryResult(
-            T_pred, False, reason, result, cloud, stamp, twist, n_bad, clock.done()
+            T_pred, False, reason, result, cloud, stamp, twist, n_bad, clock.done(), refusal
         )
 
 

@@ -29,7 +29,7 @@ from virtr.localize.chain import (
     SubmapSource,
     TeachVertices,
 )
-from virtr.localize.odometry import LidarOdometry, OdometryConfig
+from virtr.localize.odometry import LidarOdometry, OdometryConfig, Refusal
 from virtr.localize.wheel_prior import WheelTrack
 
 
@@ -58,6 +58,9 @@ class EstimatorOutput:
         num_points_used: points after preprocessing (0 when unusable).
         odometry_s: computer time of the odometry step, s.
         total_s: computer time of the whole scan, s.
+        odometry_refusal: why the odometry did not use the scan, typed (None when it did).
+        odometry_prior: the initial guess its registration was accepted from
+            (:attr:`~virtr.localize.odometry.OdometryResult.prior`).
     """
 
     chain: ChainEstimate
@@ -69,6 +72,8 @@ class EstimatorOutput:
     num_points_used: int
     odometry_s: float
     total_s: float
+    odometry_refusal: Refusal | None = None
+    odometry_prior: str = ""
 
 
 class RepeatEstimator:
@@ -134,4 +139,6 @@ class RepeatEstimator:
             num_points_used=len(odo.cloud.points_m) if odo.ok and odo.cloud is not None else 0,
             odometry_s=t1 - t0,
             total_s=time.perf_counter() - t0,
+            odometry_refusal=odo.refusal,
+            odometry_prior=odo.prior,
         )
