@@ -75,12 +75,13 @@ def test_writers(tmp_path, runs):
     t = table_ii([table_ii_row("VirT&R", measured=[mk], estimated=[r1, r2])])
     md = t.to_markdown().splitlines()
     assert md[0].startswith("| Modality | Route | Est. RMSE [cm]")
-    assert md[2] == "| VirT&R | parking | 15.8 | 20.0 | 19.1 | 30.0 | - |"
+    # trust gap = est - meas RMSE = 15.8 - 19.1; no band coverage given; completion unknown
+    assert md[2] == "| VirT&R | parking | 15.8 | 20.0 | 19.1 | 30.0 | -3.3 | - | - |"
     assert "15.8" in t.to_text() and t.to_text().startswith(t.title)
     rows = list(csv.DictReader(io.StringIO(t.to_csv())))
     assert float(rows[0]["est_rmse_cm"]) == pytest.approx(np.sqrt(250.0), abs=1e-12)
     data = json.loads(t.to_json())
-    assert data["rows"][0]["modality"] == "VirT&R" and len(data["columns"]) == 7
+    assert data["rows"][0]["modality"] == "VirT&R" and len(data["columns"]) == 9
     assert "<td>VirT&amp;R</td>" in t.to_html()
     for ext in ("md", "txt", "csv", "json", "html"):
         p = t.write(tmp_path / f"table2.{ext}")
@@ -89,3 +90,5 @@ def test_writers(tmp_path, runs):
         t.write(tmp_path / "table.xlsx")
     empty = table_ii([table_ii_row("LT&R", measured=[mk])])
     assert "| - | - |" in empty.to_markdown() and ",," in empty.to_csv()
+    banded = table_ii([table_ii_row("VirT&R", measured=[mk], estimated=[r1], band95_pct=93.4)])
+    assert "| 93 |" in banded.to_markdown()

@@ -69,6 +69,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the Warthog's wheel odometry as the motion prior (default: constant velocity); "
         "with it the odometry corrects only the pose directions a scan observes",
     )
+    p.add_argument(
+        "--localization",
+        choices=("deformable", "rigid"),
+        default="deformable",
+        help="deformable: the map's local strain is estimated with the pose and localizations "
+        "are fused with the odometry (for drone maps); rigid: the paper's registration",
+    )
+    p.add_argument(
+        "--map-sigma",
+        type=non_negative_float,
+        default=None,
+        help="the map's local error that no scan can see, m: widens the robot's reported "
+        "lateral uncertainty (default 0.05; ~0.10-0.15 for a typical drone map)",
+    )
     p.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
     p.set_defaults(func=run_repeat_cmd)
 
@@ -83,8 +97,14 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
 
     if args.repeats < 1:
         raise InputError(f"--repeats must be >= 1, got {args.repeats}")
+    from virtr.localize.chain import rigid_chain
+
     base = RepeatConfig()
     est = base.estimator
+    chain = rigid_chain(est.chain) if args.localization == "rigid" else est.chain
+    if args.map_sigma is not None:
+        chain = replace_checked(chain, map_error_sigma_m=args.map_sigma)
+    est = replace_checked(est, chain=chain)
     est = replace_checked(
         est,
         odometry=replace_checked(

@@ -33,9 +33,8 @@ def tables(evaluations: Sequence[RouteEvaluation]) -> tuple[Any, Any]:
             estimated=list(ev.estimated),
             route=ev.label,
             completed=f"{done}/{len(ev.health)}",
+            band95_pct=ev.band95_pct(),
         )
-        gap = ev.trust_gap_cm()
-        row["est_minus_meas_rmse_cm"] = gap
         rows_ii.append(row)
         r1 = table_i_row(list(ev.measured or ev.estimated), route=ev.label)
         rows_i.append({**r1, "modality": ev.modality})

@@ -81,6 +81,18 @@ class RouteEvaluation:
             return None
         return _pooled_rmse_cm(self.estimated) - _pooled_rmse_cm(self.measured)
 
+    def band95_pct(self) -> float | None:
+        """Share of scans, over all runs, whose true lateral error lay in the robot's own 95 %
+        band (the runs' ``lateral_band95_coverage``), per cent; None when no run has it."""
+        got = [
+            (r.summary["lateral_band95_coverage"], len(r.status))
+            for r in self.runs
+            if r.summary.get("lateral_band95_coverage") is not None
+        ]
+        if not got:
+            return None
+        return 100.0 * sum(c * n for c, n in got) / sum(n for _, n in got)
+
 
 def _pooled_rmse_cm(results: tuple[LateralErrorResult, ...]) -> float:
     e = np.concatenate([r.lateral_m for r in results])

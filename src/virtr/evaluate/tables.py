@@ -202,6 +202,8 @@ TABLE_II_COLUMNS = (
     Column("est_max_cm", "Est. max [cm]"),
     Column("meas_rmse_cm", "Meas. RMSE [cm]"),
     Column("meas_max_cm", "Meas. max [cm]"),
+    Column("trust_gap_cm", "Trust gap [cm]"),
+    Column("band95_pct", "In 95 % band [%]", 0),
     Column("completed", "Completed"),
 )
 
@@ -219,6 +221,7 @@ def table_ii_row(
     estimated: Sequence[Any] = (),
     route: str | None = None,
     completed: str | None = None,
+    band95_pct: float | None = None,
 ) -> dict[str, Any]:
     """One Table II row: errors of all given results pooled, RMSE and max |e| in cm.
 
@@ -230,6 +233,11 @@ def table_ii_row(
         route: the route, when the results do not name it.
         completed: repeats that completed the route, e.g. ``"2/2"`` (None: not known). A row
             whose repeats stopped early pools only what they drove: this column says so.
+        band95_pct: share of the route where the measured error lay inside the robot's own
+            95 % band (estimate +- 1.96 sigma), per cent (None: not known).
+
+    The trust gap is the estimated minus the measured RMSE (cm; negative: the robot thinks
+    it is better than it is), when both are given.
 
     Raises:
         InputError: results of different routes, no route name, or no result at all.
@@ -246,6 +254,8 @@ def table_ii_row(
         "est_max_cm": em,
         "meas_rmse_cm": mr,
         "meas_max_cm": mm,
+        "trust_gap_cm": None if er is None or mr is None else er - mr,
+        "band95_pct": band95_pct,
         "completed": completed,
     }
 

@@ -38,7 +38,7 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -120,17 +120,17 @@ class ChainConfig:
             max_source_points=1000,
             translation_tol_m=3e-3,
             rotation_tol_rad=3e-3,
-            distance_scale_m=8.0,
+            distance_scale_m=12.0,
         )
     )
     """Registration of the live scan to the trunk's submap. From the odometry prior 1000 scan
     points pin the pose as well as 2000 at half the cost; it has converged once an update is
     below 3 mm / 3 mrad (against a reconstruction's sparse, noisy submap the last millimetres
     wander and a tighter test refuses good localizations). Pairs are weighed by a Gaussian of
-    their range with an 8 m scale: a drone map is bent and stretched over tens of metres, so
-    near features tell where the robot is in the map's own geometry (on the twin's parking
-    site with a realistic map error, open loop: lateral RMSE 10.4 cm with 8 m against 12.8 cm
-    unweighted, 12.8 cm with 6 m, where fewer localizations passed the conditioning check)."""
+    their range with a 12 m scale: a drone map is bent and stretched over tens of metres, so
+    near features tell where the robot is in the map's own geometry (twin, parking, realistic
+    map error, first 80 m open loop with strain and odometry fusion: lateral RMSE 9.6 cm with
+    12 m, 10.4 cm with 8 m, 12.8 cm with 6 m, 12.8 cm unweighted and without fusion)."""
     health: HealthConfig = field(default_factory=HealthConfig)
     """Acceptance thresholds and dead-reckoning limits."""
     deformation: DeformationConfig | None = field(default_factory=DeformationConfig)
@@ -177,6 +177,23 @@ class ChainConfig:
                 "residual_sigma_m and effective_points must be > 0 and "
                 "odometry_sigma_per_sqrt_m finite and >= 0"
             )
+
+
+def rigid_chain(config: ChainConfig | None = None) -> ChainConfig:
+    """The paper's localization: rigid registration over the whole crop, each accepted
+    localization replacing the odometry's prediction (no strain, no fusion, no range
+    weighting); the rest of ``config`` (default :class:`ChainConfig`) is kept."""
+    c = config or ChainConfig()
+    return replace(
+        c,
+        deformation=None,
+        fuse_odometry=False,
+        registration=replace(c.registration, distance_scale_m=None),
+    )
+
+
+LOCALIZATION_MODES = ("deformable", "rigid")
+"""``deformable``: :class:`ChainConfig`'s defaults; ``rigid``: :func:`rigid_chain`."""
 
 
 @dataclass(frozen=True)
@@ -343,6 +360,8 @@ class LocalizationChain:
     def _prior(self, T_map_sv: np.ndarray) -> RegistrationPrior | None:
         """The priors of this scan's registration: odometry prediction and map strain."""
         c = self.config
+        if c.registration.engine != "point_to_plane":  # small_gicp engines: rigid, unfused
+            return None
         strain = None
         if self.strain is not None:
             strain = self.strain.prior_in(T_map_sv, self._odom_dist_m - self._strain_dist_m)
@@ -391,24 +410,30 @@ class LocalizationChain:
             T_sv_trunk = V.T_submap_vertex[self._trunk]
             T_sv_prior = T_sv_trunk @ T_trunk_prior
             T_map_sv = V.T_map_vertex[self._trunk] @ se3.inverse(T_sv_trunk)
+            prior = self._prior(T_map_sv)
             res = register(
                 cloud,
                 self._target(int(V.submap_ids[self._trunk])),
                 T_sv_prior,
                 self.config.registration,
-                prior=self._prior(T_map_sv),
+                prior=prior,
             )
             ratio = float(res.matched_ratio)
             eig = float(res.hessian_eigenvalues[0])
             change = se3.relative(T_sv_prior, res.T_target_source)
             dt_m = float(np.linalg.norm(change[:3, 3]))
             dr_deg = float(np.degrees(se3.rotation_angle(change[:3, :3])))
-            why = self.health.reason_rejected(
-                ratio, eig, bool(res.converged), dt_m, dr_deg, initializing=not self._localized
+            checks = (ratio, eig, bool(res.converged), dt_m, dr_deg)
+            why = self.health.reason_rejected(*checks, initializing=not self._localized)
+            # a degenerate scene weighed against the odometry moved only what it observes
+            fused = prior is not None and prior.pose_information is not None
+            partial = (
+                why is not None
+                and fused
+                and self.health.reason_rejected(*checks, check_conditioning=False) is None
             )
-            # 4. accept or keep the prior
-            if why is None:
-                accepted, reason, self._localized = True, "", True
+            # 4. accept (or update the observed directions), or keep the prior
+            if why is None or partial:
                 T_sv_base = res.T_target_source
                 if res.covariance is not None:
                     self._cov_base = res.covariance[:6, :6].copy()
@@ -417,8 +442,12 @@ class LocalizationChain:
                     self.strain.update(T_map_sv, res.strain, res.covariance[6:, 6:])
                     self._heading_offset = heading_offset_rad(T_sv_base, res.strain)
                 T_trunk_prior = se3.inverse(T_sv_trunk) @ T_sv_base
+            if why is None:
+                accepted, reason, self._localized = True, "", True
             else:
-                reason = why
+                # a partial update does not end dead reckoning: the robot still relies on
+                # its odometry in the unobserved directions
+                reason = why + (" (fused in the observed directions)" if partial else "")
         self._T_trunk_base = T_trunk_prior
         h = self.health.update(stamp_ns * 1e-9, self._odom_dist_m, accepted)
         cov = (
