@@ -12,8 +12,9 @@ accepted registration, merged, >= 0.5 m). Only the stretches the repeat drove ar
 
 Prints per preset: the forecast (weak stretches, share, time), the repeat (how far, stop
 reason, localized share, weak intervals) and the score: hit rate (repeat-weak stretches the
-forecast flagged) and false-alarm rate (repeat-good stretches the forecast flagged). CPU-heavy:
-run it niced.
+forecast flagged) and false-alarm rate (repeat-good stretches the forecast flagged), strict
+and with a matching tolerance along the route (``--tolerance``, half a stretch: a weak
+interval a metre past a flagged stretch's end counts as predicted). CPU-heavy: run it niced.
 
     nice -n 10 python benchmarks/bench_forecast.py [--presets parking dome campus grassy]
         [--out DIR] [--max-duration 200] [--seed 0] [--no-wheel-odometry]
@@ -75,6 +76,12 @@ def main() -> None:
     ap.add_argument("--max-duration", type=float, default=200.0, help="repeat limit, sim s")
     ap.add_argument("--seed", type=int, default=0, help="seed of the forecast and the repeat")
     ap.add_argument(
+        "--tolerance",
+        type=float,
+        default=2.5,
+        help="matching tolerance along the route, m (printed beside the strict score)",
+    )
+    ap.add_argument(
         "--no-wheel-odometry",
         action="store_true",
         help="repeat with the constant-velocity prior (the repeat's default; on grassy it then "
@@ -94,8 +101,8 @@ def main() -> None:
 
     out = args.out or Path(tempfile.mkdtemp(prefix="virtr-bench-forecast-"))
     cfg = replace_checked(ForecastConfig(), seed=args.seed)
-    totals = {"hits": 0, "misses": 0, "false_alarms": 0, "correct_good": 0}
-    lines = []
+    tols = (0.0, args.tolerance)
+    totals = {t: {"hits": 0, "misses": 0, "false_alarms": 0, "correct_good": 0} for t in tols}
     for preset in args.presets:
         site = out / preset
         t0 = time.perf_counter()
@@ -108,32 +115,40 @@ def main() -> None:
         t_rep = time.perf_counter() - t0
         s = json.loads((run / "summary.json").read_text())
         weak_m, reached_m = run_weak_stretches(run)
-        sc = score_stretches(f.stretches, weak_m, reached_m)
-        for k in totals:
-            totals[k] += getattr(sc, k)
         state = "completed" if s["completed"] else f"stopped: {s['stop_reason']}"
         fw = f.weak_stretches()
-        line = (
+        print(
             f"{preset}: forecast {len(fw)}/{len(f.stretches)} stretches weak "
-            f"({f.weak_share * 100:.0f} % of {f.route_length_m:.0f} m; {f.seconds:.0f} s); "
+            f"({f.weak_share * 100:.0f} % of {f.route_length_m:.0f} m; {f.seconds:.0f} s; "
+            f"{[(x.start_m, x.end_m) for x in fw]}); "
             f"{'wheel-odometry' if not args.no_wheel_odometry else 'constant-velocity'} "
             f"repeat {run.name} drove {reached_m:.0f} m ({state}; localized "
-            f"{s['localized_fraction'] * 100:.0f} %; weak {weak_m or 'none'}); scored "
-            f"{sc.scored} stretches: repeat-weak {sc.hits + sc.misses}, flagged {sc.hits}; "
-            f"repeat-good {sc.false_alarms + sc.correct_good}, flagged {sc.false_alarms} -> "
-            f"hit rate {_pct(sc.hit_rate)}, false alarms {_pct(sc.false_alarm_rate)}"
+            f"{s['localized_fraction'] * 100:.0f} %; weak {weak_m or 'none'})",
+            flush=True,
         )
-        lines.append(line)
-        print(line, flush=True)
+        for t in tols:
+            sc = score_stretches(f.stretches, weak_m, reached_m, tolerance_m=t)
+            for k in totals[t]:
+                totals[t][k] += getattr(sc, k)
+            print(
+                f"  {preset} {'strict' if t == 0 else f'within {t:g} m'}: scored {sc.scored} "
+                f"stretches: repeat-weak {sc.hits + sc.misses}, flagged {sc.hits}; repeat-good "
+                f"{sc.false_alarms + sc.correct_good}, flagged {sc.false_alarms}"
+                + (f" (+{sc.near} next to a weak interval)" if sc.near else "")
+                + f" -> hit rate {_pct(sc.hit_rate)}, false alarms {_pct(sc.false_alarm_rate)}",
+                flush=True,
+            )
         print(f"  (build {t_build:.0f} s, repeat {t_rep:.0f} s, forecast -> "
               f"{forecast_dir(site, 'default')})", flush=True)  # fmt: skip
-    n_w = totals["hits"] + totals["misses"]
-    n_g = totals["false_alarms"] + totals["correct_good"]
-    print(
-        f"all: hit rate {_pct(totals['hits'] / n_w if n_w else None)} ({totals['hits']}/{n_w}), "
-        f"false alarms {_pct(totals['false_alarms'] / n_g if n_g else None)} "
-        f"({totals['false_alarms']}/{n_g}) -> {out}"
-    )
+    for t in tols:
+        c = totals[t]
+        n_w, n_g = c["hits"] + c["misses"], c["false_alarms"] + c["correct_good"]
+        print(
+            f"all {'strict' if t == 0 else f'within {t:g} m'}: hit rate "
+            f"{_pct(c['hits'] / n_w if n_w else None)} ({c['hits']}/{n_w}), false alarms "
+            f"{_pct(c['false_alarms'] / n_g if n_g else None)} ({c['false_alarms']}/{n_g})"
+        )
+    print(f"sites and forecasts: {out}")
 
 
 if __name__ == "__main__":

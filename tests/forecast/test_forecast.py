@@ -111,6 +111,25 @@ def test_score_against_repeat_weak_stretches(forecast):
     assert score_stretches(forecast.stretches, [], 0.0).scored == 0
 
 
+def test_score_matching_tolerance():
+    from virtr.forecast.localizability import Stretch
+
+    def st(i, q):
+        return Stretch(i, 5.0 * i, 5.0 * i + 5, q, (), 5, 0, 1.0, 1.0, 0.0,
+                       np.zeros((0, 2)), np.zeros(0))  # fmt: skip
+
+    fc = [st(0, "good"), st(1, "weak"), st(2, "good"), st(3, "good"), st(4, "weak")]
+    weak = [(10.5, 11.0), (16.0, 16.6)]  # just past stretch 1, and in stretch 3
+    strict = score_stretches(fc, weak, 25.0)
+    assert (strict.hits, strict.misses, strict.false_alarms, strict.correct_good) == (0, 2, 2, 1)
+    near = score_stretches(fc, weak, 25.0, tolerance_m=2.5)
+    # 10.5-11.0 is 0.5 m past the flagged stretch 1: a hit; 16.0-16.6 is 1 m from nothing flagged
+    assert (near.hits, near.misses, near.false_alarms, near.correct_good) == (1, 1, 1, 1)
+    assert near.near == 1 and near.scored == 5  # stretch 1 is next to a weak interval
+    stopped = score_stretches(fc, [(0.0, 0.0)], 0.0)  # stopped at the start, unlocalized
+    assert (stopped.scored, stopped.misses) == (1, 1)
+
+
 def test_lateral_sigma_from_the_hessian():
     H = np.diag([4.0, 1.0, 9.0, 1.0, 1.0, 1.0])
     # Cov = r^2 / N H^-1: lateral (base y) variance 0.02^2 / 100 / 1

@@ -15,8 +15,9 @@ arc length, at the nearest teach vertex) the recipe is:
    submap's normals gives such a direction a small, misleading Hessian eigenvalue, so
    coming back is tested, not only the eigenvalues);
 4. read the registration's figures: the smallest Hessian eigenvalue per matched point and the
-   matched ratio (the repeat's acceptance tests, :class:`~virtr.localize.health.HealthConfig`),
-   whether it converged and came back from the offset, and the expected lateral uncertainty
+   matched ratio (the repeat's acceptance tests, :class:`~virtr.localize.health.HealthConfig`;
+   the ratio with a margin, as a live scan matches less), whether the registrations converged
+   and came back from their offsets, and the expected lateral uncertainty
    ``sigma_lat = sqrt(l^T Cov_tt l)`` with ``Cov = rmse^2 (num_matched H)^-1`` (the Hessian
    per matched point ``H`` in base_link, ``l`` the path's lateral unit vector in base_link);
 5. a sample is *weak* when any test fails (the repeat would dead-reckon on odometry there).
@@ -49,11 +50,19 @@ from virtr.localize.voxel_map import make_target
 GOOD, WEAK = "good", "weak"
 """Quality of a sample or stretch."""
 
-REASONS = ("degenerate", "low_match", "lateral_sigma", "not_converged", "no_return", "no_scan")
+REASONS = (
+    "degenerate",
+    "low_match",
+    "marginal_match",
+    "lateral_sigma",
+    "not_converged",
+    "no_return",
+    "no_scan",
+)
 """Why a sample is weak: smallest Hessian eigenvalue under the repeat's threshold; matched
-ratio at or under it; expected lateral sigma over ``max_lateral_sigma_m``; the registration
-did not converge; it converged away from the taught pose (did not come back from the offset);
-too few scan points to register."""
+ratio at or under it; matched ratio within ``matched_ratio_margin`` above it; expected lateral
+sigma over ``max_lateral_sigma_m``; neither registration converged; one converged away from
+the taught pose (did not come back from its offset); too few scan points to register."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +90,12 @@ class ForecastConfig:
     max_return_error_m: float = 0.15
     """A registration that ends farther than this from the taught pose did not come back from
     the offset (the scan does not pin the pose), metres."""
+    matched_ratio_margin: float = 0.1
+    """A sample whose matched ratio is within this of the repeat's threshold is weak too: the
+    simulated scan of the reconstruction matches its own submap a little better than a live
+    scan will (measured in the twin: 0.02 median, 0.04 p10), and near the threshold the
+    repeat's registration fails to converge on 7-9 % of its scans (0-1.5 % above a ratio of
+    0.7), which the evaluation merges into stretches of weak localization."""
     max_lateral_sigma_m: float = 0.05
     """Expected lateral 1-sigma above which a sample is weak, metres."""
     min_residual_m: float = 0.02
@@ -100,6 +115,8 @@ class ForecastConfig:
             raise ConfigError("stretch_length_m and sample_spacing_m must be > 0")
         if self.sample_spacing_m > self.stretch_length_m:
             raise ConfigError("sample_spacing_m must not exceed stretch_length_m")
+        if not 0.0 <= self.matched_ratio_margin < 1.0:
+            raise ConfigError("matched_ratio_margin must be in [0, 1)")
         if self.min_weak_samples < 1:
             raise ConfigError("min_weak_samples must be >= 1")
         if self.perturb_translation_m < 0 or self.max_return_error_m <= 0:
@@ -119,7 +136,7 @@ class SampleForecast:
         hessian_eigenvalues: (S, 6) eigenvalues of the Hessian per matched point, ascending
             (nan: not registered).
         matched_ratio: (S,) share of scan points with a submap partner (nan: not registered).
-        converged: (S,) the registration converged.
+        converged: (S,) at least one of the two registrations converged.
         return_error_m: (S,) larger distance of the two registrations' results (from the two
             opposite offsets) from the taught pose, m.
         lateral_sigma_m: (S,) expected lateral 1-sigma along the path normal, m (inf: the
@@ -251,6 +268,8 @@ def _reasons(
         out.append("degenerate")
     if not ratio > h.min_matched_ratio:
         out.append("low_match")
+    elif not ratio > h.min_matched_ratio + cfg.matched_ratio_margin:
+        out.append("marginal_match")
     if not sig_m <= cfg.max_lateral_sigma_m:
         out.append("lateral_sigma")
     if not converged:
@@ -311,7 +330,7 @@ def predict_samples(
         res_b = register(cloud, targets[sid], T_sv_v @ off_b, cfg.registration)
         eig[k] = res.hessian_eigenvalues
         ratio[k] = res.matched_ratio
-        conv[k] = res.converged
+        conv[k] = res.converged or res_b.converged
         ret[k] = max(float(np.linalg.norm(se3.relative(T_sv_v, r.T_target_source)[:3, 3]))
                      for r in (res, res_b))  # fmt: skip
         resid = max(float(res.rmse_m), cfg.min_residual_m)

@@ -42,6 +42,8 @@ class ForecastScore:
             only. false_alarms: forecast weak, good in the repeat. correct_good: good in both.
         repeat_weak_m: the repeat's weak intervals (start, end), teach arc length, m.
         reached_m: how far along the teach path the repeat got, m.
+        near: flagged stretches, good in the repeat, within the matching tolerance of one of
+            its weak intervals (counted neither as hits nor as false alarms; 0 when strict).
     """
 
     scored: int
@@ -51,6 +53,7 @@ class ForecastScore:
     correct_good: int
     repeat_weak_m: tuple[tuple[float, float], ...]
     reached_m: float
+    near: int = 0
 
     @property
     def hit_rate(self) -> float | None:
@@ -75,6 +78,7 @@ def score_stretches(
     stretches: Sequence[Stretch],
     repeat_weak_m: Sequence[tuple[float, float]],
     reached_m: float,
+    tolerance_m: float = 0.0,
 ) -> ForecastScore:
     """Score forecast stretches against a repeat's weak intervals (module docstring).
 
@@ -82,24 +86,41 @@ def score_stretches(
         stretches: the forecast's stretches.
         repeat_weak_m: (start, end) teach arc lengths of the repeat's weak localization, m.
         reached_m: the farthest teach arc length the repeat reached, m.
+        tolerance_m: matching tolerance along the route, m: a repeat-weak stretch also counts
+            as flagged when a flagged stretch lies within this of its weak interval, and a
+            flagged stretch within this of a weak interval is no false alarm (0: strict).
     """
-    weak_iv = [(float(a), float(b)) for a, b in repeat_weak_m]
-    counts = {"h": 0, "m": 0, "f": 0, "c": 0}
-    scored = 0
-    for s in stretches:
-        length = s.end_m - s.start_m
-        covered = min(s.end_m, reached_m) - s.start_m
-        r_weak = any(
-            a < s.end_m and (b > s.start_m or (a == b and a >= s.start_m)) and a <= reached_m
-            for a, b in weak_iv
-        )
-        if covered < 0.5 * length and not (r_weak and covered >= 0):
-            continue
-        scored += 1
-        key = ("h" if s.weak else "m") if r_weak else ("f" if s.weak else "c")
-        counts[key] += 1
-    return ForecastScore(scored, counts["h"], counts["m"], counts["f"], counts["c"],
-                         tuple(weak_iv), float(reached_m))  # fmt: skip
+    weak_iv = [(float(a), float(b)) for a, b in repeat_weak_m if float(a) <= reached_m]
+    tol = float(tolerance_m)
+
+    def touches(a: float, b: float, lo: float, hi: float) -> bool:
+        return a < hi and (b > lo or (a == b and a >= lo))
+
+    scored = [
+        s
+        for s in stretches
+        if min(s.end_m, reached_m) - s.start_m >= 0.5 * (s.end_m - s.start_m)
+        or (s.start_m <= reached_m and any(touches(a, b, s.start_m, s.end_m) for a, b in weak_iv))
+    ]
+    flagged = [s for s in scored if s.weak]
+    counts = {"h": 0, "m": 0, "f": 0, "c": 0, "n": 0}
+    for s in scored:
+        mine = [(a, b) for a, b in weak_iv if touches(a, b, s.start_m, s.end_m)]
+        if mine:
+            near = s.weak or any(
+                touches(a - tol, b + tol, f.start_m, f.end_m) for a, b in mine for f in flagged
+            )
+            counts["h" if near else "m"] += 1
+        elif (
+            s.weak
+            and tol > 0
+            and any(touches(a - tol, b + tol, s.start_m, s.end_m) for a, b in weak_iv)
+        ):
+            counts["n"] += 1  # flagged next to a weak interval: neither hit nor false alarm
+        else:
+            counts["f" if s.weak else "c"] += 1
+    return ForecastScore(len(scored), counts["h"], counts["m"], counts["f"], counts["c"],
+                         tuple(weak_iv), float(reached_m), counts["n"])  # fmt: skip
 
 
 def run_weak_stretches(run_dir: str | os.PathLike[str]) -> tuple[list[tuple[float, float]], float]:
