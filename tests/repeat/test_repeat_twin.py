@@ -54,6 +54,12 @@ def test_repeat_follows_the_taught_path(lidar_site) -> None:
     assert s["true_lateral_rmse_m"] < 0.10
     assert s["true_lateral_max_m"] < 0.30
     assert abs(s["estimated_lateral_rmse_m"] - s["true_lateral_rmse_m"]) < 0.08
+    # self-assessment: the true error inside the robot's own 95 % band on most of the route,
+    # and the LT&R map (metric, from the LiDAR odometry) found unstretched
+    assert s["lateral_band95_coverage"] >= 0.9
+    assert 0.02 <= s["sigma_lateral_median_m"] <= 0.15
+    for stretch in s["map_distortion"]:
+        assert abs(stretch["scale"] - 1.0) < 0.01, stretch
     with np.load(res.run_dir / "log.npz") as z:
         assert z["T_world_base_true"].shape[0] == s["num_scans"]
         assert np.all(z["status"] == 0)
@@ -113,3 +119,22 @@ def test_repeat_command_passes_latency_and_lidar_options(lidar_site, capsys) -> 
     assert cfg["compute_latency_s"] == 0.0 and cfg["lidar_process"] is False
     s = json.loads((run_dir / "summary.json").read_text())
     assert 50 <= s["num_scans"] <= 61  # 10 Hz for 6 s
+    assert cfg["estimator"]["chain"]["deformation"] is not None
+
+
+def test_repeat_command_rigid_localization_and_map_sigma(lidar_site, capsys) -> None:
+    from virtr.cli.main import main
+
+    site, _ = lidar_site
+    argv = ["repeat", "--site", str(site), "--route", "short", "--lidar", LIDAR, "--no-graph"]
+    code = main([*argv, "--max-duration", "3", "--localization", "rigid", "--map-sigma", "0.2"])
+    assert code == 2
+    run_dir = Path(capsys.readouterr().out.strip().splitlines()[-1].split("-> ")[-1])
+    chain = json.loads((run_dir / "config.json").read_text())["estimator"]["chain"]
+    assert chain["deformation"] is None and chain["fuse_odometry"] is False
+    assert chain["registration"]["distance_scale_m"] is None
+    assert chain["map_error_sigma_m"] == pytest.approx(0.2)
+    with np.load(run_dir / "log.npz") as z:
+        sig = z["sigma_lateral_m"]
+        assert np.all(np.isnan(sig))  # the paper's localization reports no uncertainty
+        assert np.all(z["strain_map"] == 0)

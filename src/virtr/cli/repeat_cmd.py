@@ -146,6 +146,11 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
             f"; {s['duration_s']:.0f} s, localized {s['localized_fraction'] * 100:.0f} %, "
             f"lateral RMSE est {s['estimated_lateral_rmse_m'] * 100:.1f} cm"
             + (f", true {true * 100:.1f} cm" if true is not None else "")
+            + (
+                f", inside its own 95 % band {s['lateral_band95_coverage'] * 100:.0f} %"
+                if s.get("lateral_band95_coverage") is not None
+                else ""
+            )
             + f", {s['real_time_factor']:.1f}x real time -> {res.run_dir}"
         )
         rows.append({"run_id": res.run_id, **s})
