@@ -39,18 +39,27 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 DRIFT_STD_PER_AMPLITUDE = 0.312
 """std of 3 sinusoids of amplitude U(0.5, 1) A / 3 over A: sqrt(3 * (7 / 108) / 2)."""
 
 
-def fit(site: Path, floater_m: float = 0.3, tile_m: float = 5.0, seed: int = 0) -> dict:
-    """The error-model parameters measured on SITE/recon against SITE/truth (see module)."""
+def fit(
+    site: Path, floater_m: float = 0.3, tile_m: float = 5.0, seed: int = 0, align: bool = False
+) -> dict:
+    """The error-model parameters measured on SITE/recon against SITE/truth (see module).
+
+    ``align``: first map the cloud by the Sim(3) that fits the SfM camera centres (SITE/sfm)
+    onto the true ones, so a global offset (e.g. a barometric altitude offset) and the
+    georegistration's scale are reported apart (``alignment``) and not fitted as drift."""
     import open3d as o3d
     from scipy import ndimage
     from scipy.spatial import cKDTree
@@ -63,6 +72,15 @@ def fit(site: Path, floater_m: float = 0.3, tile_m: float = 5.0, seed: int = 0) 
     world = load_world(site)
     loaded = load_recon(site, verify=False)
     p = np.asarray(loaded.recon.points_m, np.float64)
+    alignment = None
+    if align:
+        from bench_realistic_survey import scale_figures
+        from virtr.core.sim3 import apply_similarity, decompose_similarity
+
+        f = scale_figures(site)
+        p = apply_similarity(f["S_truth_sfm"], p)
+        sc, _, t = decompose_similarity(f["S_truth_sfm"])
+        alignment = {"scale": sc, "translation_m": t.tolist(), "camera_rms_m": f["sim3_rms_m"]}
     rng = np.random.default_rng(seed)
     if len(p) > 2_000_000:
         p = p[rng.choice(len(p), 2_000_000, replace=False)]
@@ -157,6 +175,7 @@ def fit(site: Path, floater_m: float = 0.3, tile_m: float = 5.0, seed: int = 0) 
         "site": str(site),
         "backend": loaded.meta.get("backend"),
         "survey_realism": summary.get("realism"),
+        "alignment": alignment,
         "points": int(len(p)),
         "floater_fraction": float(floater.sum() / max(ok.sum(), 1)),
         "scale_error": scale,
@@ -204,13 +223,15 @@ def main() -> None:
     ap.add_argument("--floater-m", type=float, default=0.3)
     ap.add_argument("--tile-m", type=float, default=5.0)
     ap.add_argument("--validate", action="store_true")
+    ap.add_argument("--align-cameras", action="store_true",
+                    help="fit after the SfM cameras' Sim(3) onto the truth")  # fmt: skip
     args = ap.parse_args()
     if args.validate:
         with tempfile.TemporaryDirectory() as tmp:
             validate(Path(tmp))
     if args.site is not None:
         t0 = time.perf_counter()
-        got = fit(args.site, args.floater_m, args.tile_m)
+        got = fit(args.site, args.floater_m, args.tile_m, align=args.align_cameras)
         print(json.dumps(got, indent=1, default=float))
         print(f"fit {time.perf_counter() - t0:.0f} s")
         if args.out:
