@@ -347,6 +347,20 @@ class LocalizationChain:
             self._keep(submap_id, build.result())
         return True
 
+    def _sigma_lateral(self, cov: np.ndarray) -> float:
+        """The lateral standard deviation (m) of a pose covariance (base frame), with the map
+        errors no scan shows: the stated ``map_error_sigma_m`` and the bending the strain's
+        change along the route reveals, curvature x E[range^2] / 2 over the weighted scan
+        (features spread evenly over the ground under a Gaussian range weight of scale L have
+        E[range^2] = 2 L^2; 20 m stands for L without range weighting)."""
+        if not np.isfinite(cov[1, 1]):
+            return math.nan
+        bend = 0.0
+        if self.strain is not None:
+            L = self.config.registration.distance_scale_m or 20.0
+            bend = 0.5 * self.strain.curvature_per_m * 2.0 * L * L
+        return float(math.sqrt(max(cov[1, 1], 0.0) + self.config.map_error_sigma_m**2 + bend**2))
+
     def _predict_covariance(self, step: np.ndarray, dist_m: float) -> None:
         """Carry the pose covariance over an odometry step (base frame, right perturbation)."""
         if self._cov_base is None:
@@ -474,7 +488,5 @@ class LocalizationChain:
             localize_s=time.perf_counter() - t0,
             strain_map=np.zeros(NUM_STRAIN) if self.strain is None else self.strain.mean_map.copy(),
             cov_base=cov,
-            sigma_lateral_m=float(
-                math.sqrt(max(cov[1, 1], 0.0) + self.config.map_error_sigma_m**2)
-            ),
+            sigma_lateral_m=self._sigma_lateral(cov),
         )

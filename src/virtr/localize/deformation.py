@@ -31,6 +31,7 @@ Example:
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,9 +57,12 @@ class DeformationConfig:
     neighbours'): the strain is a stationary Gauss-Markov process along the route, so the
     prior after driving d metres keeps exp(-d / L) of the last estimate and its uncertainty
     grows back towards ``strain_sigma``."""
+    curvature_window_m: float = 20.0
+    """The strain's change over this many metres driven measures the map's curvature (how
+    far it departs from one strain over a scan), metres."""
 
     def __post_init__(self) -> None:
-        for name in ("strain_sigma", "correlation_length_m"):
+        for name in ("strain_sigma", "correlation_length_m", "curvature_window_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"DeformationConfig.{name} must be finite and > 0, got {v}")
@@ -131,6 +135,21 @@ class StrainFilter:
         """(5,) strain estimate in the teach map's frame (:data:`STRAIN_NAMES`)."""
         self.cov_map = np.eye(NUM_STRAIN) * config.strain_sigma**2
         """(5, 5) its covariance."""
+        self._driven_m = 0.0
+        self._history: deque[tuple[float, np.ndarray]] = deque()
+
+    @property
+    def curvature_per_m(self) -> float:
+        """The horizontal strain's rate of change along the route, 1 / m (0 until the robot
+        has driven a window): a map bent on the scale of a scan has a strain that changes as
+        the robot drives, and one strain about the robot then misplaces far features by about
+        ``curvature * range^2 / 2``."""
+        if len(self._history) < 2:
+            return 0.0
+        (s0, e0), (s1, e1) = self._history[0], self._history[-1]
+        if s1 - s0 < 0.5 * self.config.curvature_window_m:
+            return 0.0
+        return float(np.linalg.norm((e1 - e0)[:3]) / (s1 - s0))
 
     def prior_in(self, T_map_target: np.ndarray, travelled_m: float) -> StrainPrior:
         """The prior for a registration in a target frame at ``T_map_target`` (4, 4).
@@ -140,6 +159,7 @@ class StrainFilter:
         registrations are refused).
         """
         c = self.config
+        self._driven_m += max(float(travelled_m), 0.0)
         a = math.exp(-max(float(travelled_m), 0.0) / c.correlation_length_m)
         self.mean_map = a * self.mean_map
         self.cov_map = a * a * self.cov_map + (1.0 - a * a) * c.strain_sigma**2 * np.eye(NUM_STRAIN)
@@ -151,6 +171,10 @@ class StrainFilter:
         G = rotate_strain(_yaw(T_map_target))  # target -> map
         self.mean_map = G @ np.asarray(strain, dtype=np.float64)
         self.cov_map = G @ np.asarray(cov, dtype=np.float64) @ G.T
+        h = self._history
+        h.append((self._driven_m, self.mean_map.copy()))
+        while len(h) > 2 and h[-1][0] - h[1][0] >= self.config.curvature_window_m:
+            h.popleft()
 
 
 def _yaw(T: np.ndarray) -> float:
