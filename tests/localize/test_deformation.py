@@ -193,3 +193,12 @@ def test_adjoint_moves_a_perturbation_across_a_pose() -> None:
     T = se3.exp(np.array([0.3, -0.2, 0.1, 0.2, 0.1, -0.3]))
     xi = np.array([0.01, 0.02, -0.01, 0.005, -0.003, 0.002])
     np.testing.assert_allclose(T @ se3.exp(xi), se3.exp(se3.adjoint(T) @ xi) @ T, atol=1e-12)
+
+
+def test_curvature_is_the_strains_change_along_the_route() -> None:
+    f = StrainFilter(DeformationConfig(curvature_window_m=20.0))
+    assert f.curvature_per_m == 0.0
+    for k in range(400):  # 40 m at 0.1 m, exx growing by 0.05 % per metre
+        f.prior_in(np.eye(4), travelled_m=0.1)
+        f.update(np.eye(4), np.array([5e-4 * 0.1 * k, 0, 0, 0, 0]), np.eye(5) * 1e-8)
+    assert f.curvature_per_m == pytest.approx(5e-4, rel=0.02)
