@@ -90,12 +90,14 @@ class ForecastConfig:
     max_return_error_m: float = 0.15
     """A registration that ends farther than this from the taught pose did not come back from
     the offset (the scan does not pin the pose), metres."""
-    matched_ratio_margin: float = 0.1
-    """A sample whose matched ratio is within this of the repeat's threshold is weak too: the
-    simulated scan of the reconstruction matches its own submap a little better than a live
-    scan will (measured in the twin: 0.02 median, 0.04 p10), and near the threshold the
-    repeat's registration fails to converge on 7-9 % of its scans (0-1.5 % above a ratio of
-    0.7), which the evaluation merges into stretches of weak localization."""
+    matched_ratio_margin: float = 0.0
+    """A sample whose matched ratio is within this above the repeat's threshold is weak too
+    (``marginal_match``). The simulated scan of the reconstruction matches its own submap a
+    little better than a live scan does (measured in the twin: 0.02 median, 0.04 p10), and
+    near the threshold the repeat's registration fails to converge more often (7-9 % of its
+    scans at ratios 0.50-0.55, 0-1.5 % above 0.7); but those failures are sporadic, and on
+    ``parking`` a margin of 0.1 flagged three more stretches that the repeat drove well, so
+    the default is none."""
     max_lateral_sigma_m: float = 0.05
     """Expected lateral 1-sigma above which a sample is weak, metres."""
     min_residual_m: float = 0.02
