@@ -65,6 +65,19 @@ def _repeat(site: Path, max_duration_s: float, seed: int, wheel: bool) -> Path:
     return done()[-1]
 
 
+def _intervals(iv: list[tuple[float, float]], most: int = 6) -> str:
+    """``a-b m, ...`` of at most ``most`` intervals (merged where they touch), 'none'."""
+    merged: list[list[float]] = []
+    for a, b in iv:
+        if merged and a <= merged[-1][1] + 1e-6:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    text = ", ".join(f"{a:.1f}-{b:.1f} m" for a, b in merged[:most])
+    more = f" (+{len(merged) - most} more)" if len(merged) > most else ""
+    return (text + more) or "none"
+
+
 def _pct(x: float | None) -> str:
     return "n/a" if x is None else f"{x * 100:.0f} %"
 
@@ -120,10 +133,10 @@ def main() -> None:
         print(
             f"{preset}: forecast {len(fw)}/{len(f.stretches)} stretches weak "
             f"({f.weak_share * 100:.0f} % of {f.route_length_m:.0f} m; {f.seconds:.0f} s; "
-            f"{[(x.start_m, x.end_m) for x in fw]}); "
+            f"{_intervals([(x.start_m, x.end_m) for x in fw])}); "
             f"{'wheel-odometry' if not args.no_wheel_odometry else 'constant-velocity'} "
             f"repeat {run.name} drove {reached_m:.0f} m ({state}; localized "
-            f"{s['localized_fraction'] * 100:.0f} %; weak {weak_m or 'none'})",
+            f"{s['localized_fraction'] * 100:.0f} %; weak {_intervals(weak_m)})",
             flush=True,
         )
         for t in tols:
