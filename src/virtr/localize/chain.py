@@ -7,10 +7,14 @@ Per scan the recipe is:
 2. trunk search: among the teach vertices 10 behind to 5 ahead of the trunk, take the one
    nearest the predicted pose (re-expressing the prior in its frame);
 3. localize: register the scan's preprocessed cloud (base_link) to the submap of the trunk's
-   submap vertex, starting from the prior;
+   submap vertex, starting from the prior; by default (deformation-aware) the map's local
+   strain is estimated with the pose (:mod:`~virtr.localize.deformation`) and the scan is
+   weighed against the prior's covariance (maximum a posteriori), near features more;
 4. accept or not: matched ratio, conditioning and the change from the prior
-   (:class:`~virtr.localize.health.HealthMonitor`); an accepted registration replaces the
-   prior, otherwise the prior stands (dead reckoning) until the limits make the robot lost.
+   (:class:`~virtr.localize.health.HealthMonitor`); an accepted registration becomes the
+   estimate (a degenerate one weighed against the prior corrects what it observes but does
+   not end dead reckoning), otherwise the prior stands (dead reckoning) until the limits make
+   the robot lost. The estimate carries its covariance and a lateral uncertainty.
 
 Only the teach map (vertices, submaps) and the live scans come in: no truth.
 
@@ -190,10 +194,6 @@ def rigid_chain(config: ChainConfig | None = None) -> ChainConfig:
         fuse_odometry=False,
         registration=replace(c.registration, distance_scale_m=None),
     )
-
-
-LOCALIZATION_MODES = ("deformable", "rigid")
-"""``deformable``: :class:`ChainConfig`'s defaults; ``rigid``: :func:`rigid_chain`."""
 
 
 @dataclass(frozen=True)

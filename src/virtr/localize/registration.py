@@ -271,7 +271,8 @@ def _linearize(
     ``T <- T exp(delta)``, d r / d rho = R^T n, d r / d phi = p x (R^T (I + E) n) and, for the
     strain components (exx, eyy, exy, ezx, ezy), n_x p'_x, n_y p'_y, n_x p'_y + n_y p'_x,
     n_z p'_x and n_z p'_y with p' = R p. Returns the (6, 6) or (11, 11) information and
-    gradient.
+    gradient; with ``cluster_m`` also the residual scores summed per horizontal cell of that
+    size in the source frame (for the cluster-robust covariance).
     """
     q = transform_points(T, src)
     if strain is not None:
