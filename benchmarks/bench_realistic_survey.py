@@ -81,8 +81,12 @@ def scale_figures(site: Path) -> dict:
     ct = tru - tru.mean(axis=0)
 
     def axis_scales(pts: np.ndarray) -> tuple[float, float]:
+        """Horizontal and vertical scale; the vertical is NaN for a nearly level flight
+        (height spread < 2 m: the nadir-only survey), where the ground depth measures it."""
         c = pts - pts.mean(axis=0)
         h = float(np.sum(c[:, :2] * ct[:, :2]) / np.sum(ct[:, :2] ** 2))
+        if np.std(ct[:, 2]) < 2.0:
+            return h, float("nan")
         return h, float(np.sum(c[:, 2] * ct[:, 2]) / np.sum(ct[:, 2] ** 2))
 
     h_scale, v_scale = axis_scales(al)  # the shape, after the Sim(3) fit
@@ -243,8 +247,9 @@ def main() -> None:
     f_err = max(abs(f / fig["true_focal_px"] - 1) * 100 for _, f, _ in fig["cameras"])
     verdict = {
         "focal_pct": f_err <= BAR["focal_pct"],
-        "scale_pct": max(abs(fig["map_horizontal_scale"] - 1), abs(fig["map_vertical_scale"] - 1),
-                         abs(fig["map_ground_depth_ratio"] - 1)) * 100 <= BAR["scale_pct"],
+        "scale_pct": np.nanmax([abs(fig["map_horizontal_scale"] - 1),
+                                abs(fig["map_vertical_scale"] - 1),
+                                abs(fig["map_ground_depth_ratio"] - 1)]) * 100 <= BAR["scale_pct"],
         "total_s": total <= BAR["total_s"],
     }  # fmt: skip
     if acc is not None:
