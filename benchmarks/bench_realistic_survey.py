@@ -109,6 +109,17 @@ def scale_figures(site: Path) -> dict:
         return (float(np.median(ratios)) if ratios else float("nan")), len(ratios)
 
     depth_fit, n_depth = ground_depth(al, apply_similarity(S, raw) if len(raw) else raw)
+    # doming of the nadir block: the height residual after the fit against radius^2 from the
+    # block centre (a bowl or dome from mis-modelled distortion), and the cameras' tilt
+    nad = np.array([rows[n]["pass"] == "nadir" for n in names])
+    dome_m, off_nadir_deg, true_off_deg = float("nan"), float("nan"), float("nan")
+    if nad.sum() >= 10:
+        rad2 = np.sum((tru[nad, :2] - tru[nad, :2].mean(axis=0)) ** 2, axis=1)
+        dome_m = float(np.polyfit(rad2, (al - tru)[nad, 2], 1)[0] * 50.0**2)
+        axis = [by_name[n].cam_from_world().rotation.matrix()[2] for n in np.array(names)[nad]]
+        off_nadir_deg = float(
+            np.median(np.degrees(np.arccos(np.clip(-np.array(axis)[:, 2], -1, 1))))
+        )
     depth_map, _ = ground_depth(est, raw)
     true_f = float(truth["camera"]["fx"])
     nominal_f = float(truth.get("nominal_camera", truth["camera"])["fx"])
@@ -128,6 +139,9 @@ def scale_figures(site: Path) -> dict:
         "map_ground_depth_ratio": depth_map,
         "nadir_cameras_with_ground": n_depth,
         "num_points3D": len(raw),
+        "dome_at_50m_m": dome_m,
+        "nadir_off_nadir_deg": off_nadir_deg,
+        "true_off_nadir_deg": true_off_deg,
         "S_truth_sfm": S,
         "offset_m": np.mean(tru - est, axis=0),
     }
@@ -207,6 +221,9 @@ def main() -> None:
           f"{100 * (fig['map_horizontal_scale'] - 1):+.3f} %, vertical scale "
           f"{100 * (fig['map_vertical_scale'] - 1):+.3f} %, ground depth under the nadir "
           f"cameras {100 * (fig['map_ground_depth_ratio'] - 1):+.2f} %")  # fmt: skip
+    print(f"nadir block: height residual after the fit {fig['dome_at_50m_m']:+.2f} m at 50 m "
+          f"from its centre (doming), SfM cameras {fig['nadir_off_nadir_deg']:.2f} deg off "
+          f"nadir (truth {fig['true_off_nadir_deg']:.2f} deg)")  # fmt: skip
     print(f"registered {fig['registered']}/{fig['total']}; Sim(3) to the true centres: scale "
           f"{fig['sim3_scale']:.5f}, RMS {fig['sim3_rms_m']:.3f} m; after it horizontal scale "
           f"{100 * (fig['horizontal_scale'] - 1):+.3f} %, vertical scale "
