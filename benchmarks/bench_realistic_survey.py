@@ -120,6 +120,8 @@ def scale_figures(site: Path) -> dict:
         off_nadir_deg = float(
             np.median(np.degrees(np.arccos(np.clip(-np.array(axis)[:, 2], -1, 1))))
         )
+        z_true = np.array([np.asarray(rows[n]["T_map_cam"])[2, 2] for n in np.array(names)[nad]])
+        true_off_deg = float(np.median(np.degrees(np.arccos(np.clip(-z_true, -1, 1)))))
     depth_map, _ = ground_depth(est, raw)
     true_f = float(truth["camera"]["fx"])
     nominal_f = float(truth.get("nominal_camera", truth["camera"])["fx"])
