@@ -61,8 +61,9 @@ REASONS = (
 )
 """Why a sample is weak: smallest Hessian eigenvalue under the repeat's threshold; matched
 ratio at or under it; matched ratio within ``matched_ratio_margin`` above it; expected lateral
-sigma over ``max_lateral_sigma_m``; neither registration converged; one converged away from
-the taught pose (did not come back from its offset); too few scan points to register."""
+sigma over ``max_lateral_sigma_m``; neither registration converged (with
+``flag_not_converged``); one converged away from the taught pose (did not come back from its
+offset); too few scan points to register."""
 
 
 @dataclass(frozen=True)
@@ -87,9 +88,16 @@ class ForecastConfig:
     (seeded signs; 0.35 m in all, an odometry prior's error over a few metres), metres."""
     perturb_yaw_deg: float = 2.0
     """... and turned by this much (seeded sign), degrees."""
-    max_return_error_m: float = 0.15
+    max_return_error_m: float = 0.25
     """A registration that ends farther than this from the taught pose did not come back from
-    the offset (the scan does not pin the pose), metres."""
+    the offset (the scan does not pin the pose), metres: most of the 0.35 m offset left (in a
+    corridor 0.2-1.9 m stay; on the twin's parking lot 99 % of the scans come back to within
+    0.14 m)."""
+    flag_not_converged: bool = False
+    """Also call a sample weak when neither registration converged. Off by default: the
+    repeat's localization fuses the odometry's prediction and converges where these unfused
+    registrations from 0.35 m do not (on parking 5 of 38 stretches flagged only so were
+    driven well); ``converged`` is reported either way."""
     matched_ratio_margin: float = 0.0
     """A sample whose matched ratio is within this above the repeat's threshold is weak too
     (``marginal_match``). The simulated scan of the reconstruction matches its own submap a
@@ -274,7 +282,7 @@ def _reasons(
         out.append("marginal_match")
     if not sig_m <= cfg.max_lateral_sigma_m:
         out.append("lateral_sigma")
-    if not converged:
+    if not converged and cfg.flag_not_converged:
         out.append("not_converged")
     if not ret_m <= cfg.max_return_error_m:
         out.append("no_return")
