@@ -58,4 +58,4 @@ def test_global_mapper_registers_and_georegisters_real_photos(tmp_path):
     assert r.mapper == "global" and r.intrinsics_refined
     assert r.images_registered >= 8, r.summary()
     assert r.alignment == "gps" and r.gps_rms_m < 10.0, r.summary()
-    assert set(r.stage_s) == {"extract", "match", "map", "georegister"}
+    assert set(r.stage_s) == {"extract", "match", "map", "intrinsics", "georegister"}
