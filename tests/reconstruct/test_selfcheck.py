@@ -103,3 +103,18 @@ def test_dji_xmp_heights_and_gimbal_angles_are_checked(tmp_path, rel_alt_m, yaw_
     assert c["gimbal_vs_orientation"].value < 5.0
     for name in ("height_vs_relative_altitude", "gimbal_yaw_vs_orientation"):
         assert (c[name].status == "fail") == (name == bad), c[name].message
+
+
+def test_gcp_checkpoints_fail_when_the_fit_rejects_most_points():
+    from virtr.reconstruct.selfcheck import _gcp_check
+
+    def doc(roles, loo):
+        pts = [{"name": f"g{i}", "role": r} for i, r in enumerate(roles)]
+        return {"loo_rms_m": loo, "points": pts}
+
+    assert _gcp_check(None).status == "skip"
+    assert _gcp_check(doc(["control"] * 6, 0.05)).status == "pass"
+    assert _gcp_check(doc(["control"] * 6, 0.40)).status == "warn"
+    assert _gcp_check(doc(["control"] * 6, 1.20)).status == "fail"
+    bad = _gcp_check(doc(["control"] * 4 + ["outlier"] * 5 + ["skipped"], 0.46))
+    assert bad.status == "fail" and "rejected 5 of 9" in bad.message and "g9" in bad.message

@@ -14,6 +14,8 @@ Checks (each "pass", "warn", "fail" or "skip" with its value and limits):
   variance a linear trend over the block explains (a tilt or scale error shows as a trend);
 * ``gimbal_vs_orientation``: the photos' off-nadir angles against the XMP gimbal pitch, and
   ``gimbal_yaw_vs_orientation``: the heading of the image's top against the gimbal yaw;
+* ``gcp_checkpoints``: the leave-one-out RMS of the ground control points and the points the
+  robust fit rejected (fails when it rejected more than it kept; when georegistered by GCPs);
 * ``reprojection``: the model's mean reprojection error, pixels;
 * ``ground_roughness``: RMS of the model points about local planes on the flattest 25 % of
   5 m cells (sparse-point noise on flat ground; a warped or noisy model is rough);
@@ -209,6 +211,7 @@ def run_checks(rec, report: dict, meta: dict, route_xy: np.ndarray | None = None
         checks.append(_grade("gps_residuals", gps_rms, 5.0, 10.0, "m", msg))
     else:
         checks.append(_grade("gps_residuals", None, 5.0, 10.0, "m", "not georegistered by GPS"))
+    checks.append(_gcp_check(report.get("gcp")))
     pitch = np.array([meta.get(n, {}).get("gimbal_pitch_deg", np.nan) for n in names], float)
     ok = np.isfinite(pitch)
     gim = None
@@ -232,6 +235,25 @@ def run_checks(rec, report: dict, meta: dict, route_xy: np.ndarray | None = None
     checks.append(_route_coverage(rec, route_xy) if metric else _grade(
         "route_coverage", None, 0, 0, "", "scale unknown"))  # fmt: skip
     return SelfCheckReport(tuple(checks))
+
+
+def _gcp_check(gcp: dict | None) -> Check:
+    """Leave-one-out horizontal RMS of the control points, and how many the fit rejected."""
+    if not gcp or gcp.get("loo_rms_m") is None:
+        return _grade("gcp_checkpoints", None, 0.15, 1.0, "m", "not georegistered by GCPs")
+    bad = [p["name"] for p in gcp["points"] if p["role"] in ("outlier", "skipped")]
+    n = sum(p["role"] == "control" for p in gcp["points"])
+    msg = f"leave-one-out RMS {100 * gcp['loo_rms_m']:.0f} cm over {n} controls" + (
+        f"; rejected or not placed: {', '.join(bad)} (check their coordinates and marks)"
+        if bad
+        else ""
+    )
+    c = _grade("gcp_checkpoints", gcp["loo_rms_m"], 0.15, 1.0, "m", msg)
+    outliers = sum(p["role"] == "outlier" for p in gcp["points"])
+    if outliers > n:  # the fit rests on a minority of the points: the survey disagrees
+        why = f"{msg}; the fit rejected {outliers} of {outliers + n} placed points"
+        c = Check(c.name, "fail", c.value, c.warn_above, c.fail_above, c.unit, why)
+    return c
 
 
 def _yaw_check(ims, metas) -> Check:
