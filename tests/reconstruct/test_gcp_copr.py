@@ -36,3 +36,7 @@ def test_copr_georegisters_by_its_gcps(tmp_path):
     assert r.gcp["loo_rms_m"] < 2.0
     assert 3.5 < r.scale < 5.5  # metres per COLMAP unit of this model
     assert np.isfinite(r.gcp["control_rms_m"])
+    # ... and the self-check marks the georegistration: the fit rests on a minority of points
+    checks = {c["name"]: c for c in r.selfcheck["checks"]}
+    assert r.selfcheck["failed"] and checks["gcp_checkpoints"]["status"] == "fail"
+    assert checks["focal_vs_prior"]["status"] == "pass"  # nadir survey: focal held at EXIF
