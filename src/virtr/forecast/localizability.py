@@ -40,6 +40,7 @@ import numpy as np
 from virtr.core import se3
 from virtr.core.errors import ConfigError, InputError
 from virtr.core.types import Submap
+from virtr.forecast.uncertainty import lateral_directions_base, lateral_sigma_m
 from virtr.localize.chain import ChainConfig, TeachVertices
 from virtr.localize.health import HealthConfig
 from virtr.localize.odometry import OdometryConfig
@@ -52,6 +53,7 @@ GOOD, WEAK = "good", "weak"
 
 REASONS = (
     "degenerate",
+    "near_degenerate",
     "low_match",
     "marginal_match",
     "lateral_sigma",
@@ -59,7 +61,8 @@ REASONS = (
     "no_return",
     "no_scan",
 )
-"""Why a sample is weak: smallest Hessian eigenvalue under the repeat's threshold; matched
+"""Why a sample is weak: smallest Hessian eigenvalue under the repeat's threshold; under
+``eigenvalue_margin`` times it; matched
 ratio at or under it; matched ratio within ``matched_ratio_margin`` above it; expected lateral
 sigma over ``max_lateral_sigma_m``; neither registration converged (with
 ``flag_not_converged``); one converged away from the taught pose (did not come back from its
@@ -98,14 +101,16 @@ class ForecastConfig:
     repeat's localization fuses the odometry's prediction and converges where these unfused
     registrations from 0.35 m do not (on parking 5 of 38 stretches flagged only so were
     driven well); ``converged`` is reported either way."""
+    eigenvalue_margin: float = 1.25
+    """A sample whose smallest eigenvalue is under this many times the repeat's threshold is
+    weak too (``near_degenerate``): the live scans' eigenvalue scatters about the forecast's
+    (on the twin's dome at 28-32 m: 0.0043-0.0097 per scan about a forecast 0.0054-0.0074),
+    and each one under the threshold is a rejected localization."""
     matched_ratio_margin: float = 0.0
     """A sample whose matched ratio is within this above the repeat's threshold is weak too
-    (``marginal_match``). The simulated scan of the reconstruction matches its own submap a
-    little better than a live scan does (measured in the twin: 0.02 median, 0.04 p10), and
-    near the threshold the repeat's registration fails to converge more often (7-9 % of its
-    scans at ratios 0.50-0.55, 0-1.5 % above 0.7); but those failures are sporadic, and on
-    ``parking`` a margin of 0.1 flagged three more stretches that the repeat drove well, so
-    the default is none."""
+    (``marginal_match``). Near the threshold the repeat fails to converge more often (7-9 % of
+    its scans at ratios 0.50-0.55, 0-1.5 % above 0.7), but sporadically: on parking a margin
+    of 0.1 flagged three more stretches that the repeat drove well, so the default is none."""
     max_lateral_sigma_m: float = 0.05
     """Expected lateral 1-sigma above which a sample is weak, metres."""
     min_residual_m: float = 0.02
@@ -125,6 +130,8 @@ class ForecastConfig:
             raise ConfigError("stretch_length_m and sample_spacing_m must be > 0")
         if self.sample_spacing_m > self.stretch_length_m:
             raise ConfigError("sample_spacing_m must not exceed stretch_length_m")
+        if not self.eigenvalue_margin >= 1.0:
+            raise ConfigError("eigenvalue_margin must be >= 1")
         if not 0.0 <= self.matched_ratio_margin < 1.0:
             raise ConfigError("matched_ratio_margin must be in [0, 1)")
         if self.min_weak_samples < 1:
@@ -224,41 +231,6 @@ def sample_indices(arc_length_m: np.ndarray, spacing_m: float) -> np.ndarray:
     return np.unique(j)
 
 
-def lateral_directions_base(T_map_vertex: np.ndarray) -> np.ndarray:
-    """(N, 3) unit normal of the path (left of travel, in the ground plane) in each vertex's
-    base_link frame, from the path's tangent (central differences of the (N, 4, 4) poses)."""
-    p = T_map_vertex[:, :2, 3]
-    t = np.gradient(p, axis=0) if len(p) > 1 else np.array([[1.0, 0.0]])
-    norm = np.linalg.norm(t, axis=1)
-    yaw = np.asarray(se3.yaw_of(T_map_vertex)).reshape(-1)
-    t = np.where(norm[:, None] > 1e-9, t / np.maximum(norm, 1e-12)[:, None],
-                 np.column_stack([np.cos(yaw), np.sin(yaw)]))  # fmt: skip
-    l_map = np.column_stack([-t[:, 1], t[:, 0], np.zeros(len(t))])
-    return np.einsum("nji,nj->ni", T_map_vertex[:, :3, :3], l_map)
-
-
-def lateral_sigma_m(
-    hessian: np.ndarray, num_matched: int, residual_m: float, lateral_base: np.ndarray
-) -> float:
-    """Expected 1-sigma (m) of the registration along ``lateral_base`` (3,) in base_link.
-
-    ``hessian`` (6, 6) is the Gauss-Newton information per matched point (translation,
-    rotation), so the pose covariance is ``residual^2 (num_matched H)^-1``; the marginal
-    translation block is projected on the lateral unit vector. An unobserved direction (an
-    eigenvalue ~0 relative to the largest) gives inf.
-    """
-    H = np.asarray(hessian, dtype=np.float64) * max(int(num_matched), 1)
-    lam, V = np.linalg.eigh(H)
-    if not np.all(np.isfinite(lam)) or lam[-1] <= 0:
-        return math.inf
-    ok = lam > lam[-1] * 1e-12
-    a = np.r_[lateral_base, np.zeros(3)] @ V  # the lateral direction in the eigenbasis
-    if np.any(np.abs(a[~ok]) > 1e-6):
-        return math.inf
-    var = float(np.sum(a[ok] ** 2 / lam[ok])) * residual_m**2
-    return math.sqrt(max(var, 0.0))
-
-
 def _offsets(rng: np.random.Generator, cfg: ForecastConfig) -> tuple[np.ndarray, np.ndarray]:
     """Two opposite start offsets in base_link: ``perturb_translation_m`` along x and along y
     and ``perturb_yaw_deg``, with seeded signs, and the same with the signs flipped (so every
@@ -276,6 +248,8 @@ def _reasons(
     out = []
     if not eig0 >= h.min_hessian_eigenvalue:
         out.append("degenerate")
+    elif not eig0 >= h.min_hessian_eigenvalue * cfg.eigenvalue_margin:
+        out.append("near_degenerate")
     if not ratio > h.min_matched_ratio:
         out.append("low_match")
     elif not ratio > h.min_matched_ratio + cfg.matched_ratio_margin:
