@@ -38,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--max-lateral-sigma",
         type=positive_float,
         default=None,
-        help="expected lateral 1-sigma above which a scan is weak, metres (default 0.05)",
+        help="expected lateral 1-sigma above which a scan is weak, metres [0.05]",
     )
     p.add_argument("--lidar", default="os1-128", help="LiDAR model preset of the scans")
     p.add_argument("--seed", type=int, default=0, help="seed of the LiDAR noise and offsets")
