@@ -16,10 +16,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Before anyone drives: simulate OS1-128 scans from the reconstruction's mesh at the "
             "route's teach vertices (the robot's sensor height, the taught pose), register them "
-            "to the submaps as the repeat does (from a seeded start offset), and classify each "
-            "stretch as good or weak (the repeat will rely on odometry there: smallest Hessian "
-            "eigenvalue under the repeat's threshold, matched ratio <= 0.45, a large expected "
-            "lateral uncertainty, or a registration that does not come back). Writes "
+            "to the submaps as the repeat does (from two opposite seeded start offsets), and "
+            "classify each stretch as good or weak (the repeat will rely on odometry there: "
+            "smallest Hessian eigenvalue under 1.25x the repeat's threshold, matched ratio <= "
+            "0.45, a large expected lateral uncertainty, or a registration that does not come "
+            "back). Writes "
             "forecast.json, forecast.geojson (WGS84) and forecast.png (over the orthophoto) "
             "into SITE/routes/ROUTE/forecast/ (atomically) and summary.json there."
         ),
