@@ -247,7 +247,7 @@ def run_survey(
             },
         )
         cameras_path = write_cameras(
-            site / "truth" / CAMERAS_FILE, plan, flight, names, times, llh_true, o, config
+            site / "truth" / CAMERAS_FILE, plan, names, times, llh_true, o, flight, config
         )
     return SurveyResult(images, cameras_path, figures)
 
@@ -279,16 +279,20 @@ def exact_intrinsics(images_dir: str | os.PathLike[str]) -> bool:
 def write_cameras(
     path: Path,
     plan: SurveyPlan,
-    flight: DroneFlight,
     names: list[str],
     times: list[dt.datetime],
     llh: np.ndarray,
     geo_origin: Any,
-    config: SurveyConfig,
+    flight: DroneFlight | None = None,
+    config: SurveyConfig | None = None,
 ) -> Path:
     """Write the true camera of every photo as JSON (see :data:`CAMERA_CONVENTION`): the true
     intrinsics (``OPENCV`` with distortion unless ideal) and pose, the true DJI angles, and
-    the GNSS error of the photo's EXIF position."""
+    the GNSS error of the photo's EXIF position. Without ``flight`` the plan is the truth (an
+    ideal flight); ``config`` supplies the realism recorded (ideal when None)."""
+    realism = config.realism if config is not None else IDEAL
+    if flight is None:
+        flight = fly_plan(plan, IDEAL, 1.0, 0.0)
     intr = flight.camera.to_dict()
     g = flight.gnss
     rows = [
@@ -324,7 +328,7 @@ def write_cameras(
             "geo_origin": origin,
             "camera": intr,
             "nominal_camera": flight.nominal.to_dict(),
-            "realism": config_to_dict(config.realism),
+            "realism": config_to_dict(realism),
             "images": rows,
         },
     )
