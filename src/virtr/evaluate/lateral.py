@@ -41,6 +41,10 @@ class NoOverlapError(InputError):
     """Two repeats share no stretch of the route to compare (e.g. one stopped early)."""
 
 
+class NoSampleBesideError(InputError):
+    """No sample of a repeat lies beside the teach path (e.g. it stopped before the start)."""
+
+
 @dataclass(frozen=True)
 class LateralConfig:
     """How repeat samples are associated with the teach path.
@@ -241,7 +245,7 @@ def lateral_error(
         keep &= ~before & ~after
     idx = np.flatnonzero(keep)
     if len(idx) == 0:
-        raise InputError(
+        raise NoSampleBesideError(
             f"no repeat sample lies beside the teach path ({int(before.sum())} before its "
             f"start, {int(after.sum())} past its end, {int(off.sum())} off path); check that "
             "both are in the same map frame and that the repeat follows this route"

@@ -22,17 +22,39 @@ TIRE_HALF_WIDTH_CM = 12.0
 
 def tables(evaluations: Sequence[RouteEvaluation]) -> tuple[Any, Any]:
     """(Table II, Table I) of the evaluations (one row per modality and route label)."""
-    from virtr.evaluate.tables import table_i, table_i_row, table_ii, table_ii_row
+    from virtr.evaluate.tables import (
+        TABLE_II_COLUMNS,
+        table_i,
+        table_i_row,
+        table_ii,
+        table_ii_row,
+    )
 
     rows_ii, rows_i = [], []
     for ev in evaluations:
         done = sum(bool(h["completed"]) for h in ev.health.values())
+        completed = f"{done}/{len(ev.health)}"
+        if not ev.measured and not ev.estimated:  # every repeat stopped before the start
+            rows_ii.append(
+                {c.key: None for c in TABLE_II_COLUMNS}
+                | {"modality": ev.modality, "route": ev.label, "completed": completed}
+            )
+            rows_i.append(
+                {
+                    "route": ev.label,
+                    "teach_distance_m": ev.teach_length_m,
+                    "repeats": len(ev.runs),
+                    "km_driven": 0.0,
+                    "modality": ev.modality,
+                }
+            )
+            continue
         row = table_ii_row(
             ev.modality,
             measured=list(ev.measured),
             estimated=list(ev.estimated),
             route=ev.label,
-            completed=f"{done}/{len(ev.health)}",
+            completed=completed,
             band95_pct=ev.band95_pct(),
         )
         rows_ii.append(row)

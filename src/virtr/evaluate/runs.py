@@ -30,6 +30,7 @@ from virtr.core.errors import DataError, InputError
 from virtr.evaluate.lateral import (
     LateralErrorResult,
     NoOverlapError,
+    NoSampleBesideError,
     lateral_error,
     repeat_deviation,
 )
@@ -148,6 +149,18 @@ def weak_stretches_m(
     return [(round(a, 1), round(b, 1)) for a, b in out if b - a >= min_length_m]
 
 
+def _beside(
+    teach: np.ndarray, repeats: list[tuple[str, np.ndarray]], label: str
+) -> tuple[LateralErrorResult, ...]:
+    """Lateral errors of the repeats that have samples beside the teach path (a run stopped
+    before the path's start has none: it is left out here, its health says it stopped)."""
+    out = []
+    for run_id, T in repeats:
+        with contextlib.suppress(NoSampleBesideError):
+            out.append(lateral_error(teach, T, route=label, name=run_id))
+    return tuple(out)
+
+
 def _teach_path(site: Path, route: str) -> tuple[np.ndarray, str, dict]:
     from virtr.teach.pathfile import read_teach_path, read_teach_path_meta
 
@@ -201,13 +214,13 @@ def evaluate_route(
             f"route's teach path is {source!r}: re-run them on this map"
         )
     label = label or route
-    est = tuple(lateral_error(T_teach, r.T_map_base_est, route=label, name=r.run_id) for r in runs)
     truth = teach_to_truth(site, source)
     teach_true_xy = teach_path_in_truth(site, route, T_teach, source)
-    meas = tuple(
-        lateral_error(teach_true_xy, r.T_world_base_true, route=label, name=r.run_id)
-        for r in runs
-        if r.T_world_base_true is not None
+    est = _beside(T_teach, [(r.run_id, r.T_map_base_est) for r in runs], label)
+    meas = _beside(
+        teach_true_xy,
+        [(r.run_id, r.T_world_base_true) for r in runs if r.T_world_base_true is not None],
+        label,
     )
     marks = _marks(site)
     if marks is None and require_markers:
