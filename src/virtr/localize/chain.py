@@ -121,20 +121,17 @@ class ChainConfig:
     """... and this many behind it."""
     registration: RegistrationConfig = field(
         default_factory=lambda: RegistrationConfig(
-            max_source_points=1000,
-            translation_tol_m=3e-3,
-            rotation_tol_rad=3e-3,
-            distance_scale_m=12.0,
+            max_source_points=1000, translation_tol_m=3e-3, rotation_tol_rad=3e-3
         )
     )
     """Registration of the live scan to the trunk's submap. From the odometry prior 1000 scan
     points pin the pose as well as 2000 at half the cost; it has converged once an update is
     below 3 mm / 3 mrad (against a reconstruction's sparse, noisy submap the last millimetres
-    wander and a tighter test refuses good localizations). Pairs are weighed by a Gaussian of
-    their range with a 12 m scale: a drone map is bent and stretched over tens of metres, so
-    near features tell where the robot is in the map's own geometry (twin, parking, realistic
-    map error, first 80 m open loop with strain and odometry fusion: lateral RMSE 9.6 cm with
-    12 m, 10.4 cm with 8 m, 12.8 cm with 6 m, 12.8 cm unweighted and without fusion)."""
+    wander and a tighter test refuses good localizations). No range weighting
+    (``distance_scale_m``): with the strain estimated and the odometry fused, weighing near
+    features more only lost information (twin, parking, first 80 m open loop, realistic map
+    error: lateral RMSE 8.5 cm unweighted, 9.5 / 9.6 / 10.4 cm with 20 / 12 / 8 m scales;
+    default map error, 120 m: 1.5 cm unweighted, 2.1 cm with 12 m)."""
     health: HealthConfig = field(default_factory=HealthConfig)
     """Acceptance thresholds and dead-reckoning limits."""
     deformation: DeformationConfig | None = field(default_factory=DeformationConfig)
