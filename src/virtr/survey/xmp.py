@@ -18,21 +18,13 @@ from __future__ import annotations
 import math
 
 from virtr.core.errors import InputError
+from virtr.io.exif import DJI_XMP_TAGS
 
 DJI_NS = "http://www.dji.com/drone-dji/1.0/"
 """XML namespace of DJI's drone tags."""
 
-DJI_TAGS = (
-    "AbsoluteAltitude",
-    "RelativeAltitude",
-    "GimbalRollDegree",
-    "GimbalYawDegree",
-    "GimbalPitchDegree",
-    "FlightRollDegree",
-    "FlightYawDegree",
-    "FlightPitchDegree",
-)
-"""The tags virtr writes, in DJI's order."""
+DJI_TAGS = DJI_XMP_TAGS
+"""The tags virtr writes, in DJI's order: those :func:`virtr.io.exif.read_dji_xmp` reads."""
 
 
 def dji_xmp_packet(values: dict[str, float], make: str = "DJI", model: str = "virtr twin") -> bytes:
