@@ -249,3 +249,51 @@ def test_the_local_spread_is_learnt_from_the_route(spread: float, expect: float)
     fixed.prior_in(np.eye(4), travelled_m=10.0)
     fixed.update(np.eye(4), np.zeros(5), np.eye(5) * 1e-8)
     assert np.all(fixed.sigma == 0.03)
+
+
+def _bent_case(phase_rad: float):
+    """A metric scan and a map bent by a 50 m-wavelength sideways drift of 0.25 m (the kind a
+    drone reconstruction shows: not one strain over a 40 m scan)."""
+    world = _street(0)
+    u = np.array([0.6, 0.8])
+
+    def f(p: np.ndarray) -> np.ndarray:
+        a = 2 * np.pi * (p[:, :2] @ u) / 50.0 + phase_rad
+        return p + np.outer(np.sin(a), [0.0, 0.25, 0.0])
+
+    T_world_base = se3.pose_from_xyz_yaw(2.0, -1.0, 0.0, 0.3)
+    local = transform_points(se3.inverse(T_world_base), world)
+    scan = local[np.linalg.norm(local[:, :2], axis=1) < 40.0]
+    scan = scan + np.random.default_rng(1).normal(0, 0.02, scan.shape)
+    return scan, make_target(f(world)), T_world_base, f(T_world_base[:3, 3][None])[0]
+
+
+def test_the_deformable_chain_weighs_near_features_on_a_bent_map() -> None:
+    from virtr.localize.chain import ChainConfig, registration_for
+
+    weighted = registration_for(ChainConfig())
+    assert weighted.distance_scale_m == DeformationConfig().range_scale_m == 16.0
+    unweighted = registration_for(ChainConfig(deformation=DeformationConfig(range_scale_m=None)))
+    assert unweighted.distance_scale_m is None
+    prior = RegistrationPrior(strain=StrainPrior(np.zeros(5), np.eye(5) / 0.03**2))
+    errors = {"weighted": [], "unweighted": []}
+    for phase in np.linspace(0, 2 * np.pi, 6, endpoint=False):
+        scan, target, T0, robot_map = _bent_case(phase)
+        for name, reg in (("weighted", weighted), ("unweighted", unweighted)):
+            res = register(scan, target, T0, reg, prior=prior)
+            errors[name].append(np.linalg.norm(res.T_target_source[:2, 3] - robot_map[:2]))
+    rms = {k: math.sqrt(np.mean(np.square(v))) for k, v in errors.items()}
+    # the far features' misfit pulls an unweighted fit ~12 cm off; near ones pull it less
+    assert rms["unweighted"] > 0.09
+    assert rms["weighted"] < 0.88 * rms["unweighted"]
+
+
+def test_range_weighting_only_where_the_strain_is_estimated() -> None:
+    from virtr.localize.chain import ChainConfig, registration_for, rigid_chain
+
+    assert registration_for(ChainConfig(deformation=None)).distance_scale_m is None
+    assert registration_for(rigid_chain()).distance_scale_m is None
+    own = ChainConfig(registration=RegistrationConfig(distance_scale_m=8.0))
+    assert registration_for(own).distance_scale_m == 8.0  # the registration's own wins
+    with pytest.raises(ConfigError, match="range_scale_m"):
+        DeformationConfig(range_scale_m=0.0)

@@ -129,10 +129,10 @@ class ChainConfig:
     points pin the pose as well as 2000 at half the cost; it has converged once an update is
     below 3 mm / 3 mrad (against a reconstruction's sparse, noisy submap the last millimetres
     wander and a tighter test refuses good localizations). No range weighting
-    (``distance_scale_m``): with the strain estimated and the odometry fused, weighing near
-    features more only lost information (twin, parking, first 80 m open loop, realistic map
-    error: lateral RMSE 8.5 cm unweighted, 9.5 / 9.6 / 10.4 cm with 20 / 12 / 8 m scales;
-    default map error, 120 m: 1.5 cm unweighted, 2.1 cm with 12 m)."""
+    (``distance_scale_m``) of its own: a metric map gains nothing from it (twin, parking,
+    default map error, 120 m: 1.5 cm unweighted, 2.1 cm with 12 m); with the strain
+    estimated, :attr:`DeformationConfig.range_scale_m` sets it (None here: that one
+    applies)."""
     health: HealthConfig = field(default_factory=HealthConfig)
     """Acceptance thresholds and dead-reckoning limits."""
     deformation: DeformationConfig | None = field(default_factory=DeformationConfig)
@@ -192,6 +192,16 @@ def rigid_chain(config: ChainConfig | None = None) -> ChainConfig:
         fuse_odometry=False,
         registration=replace(c.registration, distance_scale_m=None),
     )
+
+
+def registration_for(config: ChainConfig) -> RegistrationConfig:
+    """The registration a chain runs: ``config.registration``, range-weighted with the
+    deformation's :attr:`~DeformationConfig.range_scale_m` when the strain is estimated and the
+    registration sets no ``distance_scale_m`` of its own."""
+    reg, d = config.registration, config.deformation
+    if d is None or d.range_scale_m is None or reg.distance_scale_m is not None:
+        return reg
+    return replace(reg, distance_scale_m=d.range_scale_m)
 
 
 @dataclass(frozen=True)
@@ -269,6 +279,8 @@ class LocalizationChain:
         d = self.config.deformation
         self.strain = None if d is None else StrainFilter(d)
         """The map's strain along the route (None: not estimated)."""
+        self.registration = registration_for(self.config)
+        """The registration each scan runs (:func:`registration_for`)."""
 
     def initialize(self, trunk_index: int, T_trunk_base: np.ndarray) -> None:
         """Start at a vertex with a pose hint (e.g. identity: the robot is at the route start)."""
@@ -355,7 +367,7 @@ class LocalizationChain:
             return math.nan
         bend = 0.0
         if self.strain is not None:
-            L = self.config.registration.distance_scale_m or 20.0
+            L = self.registration.distance_scale_m or 20.0
             bend = 0.5 * self.strain.curvature_per_m * 2.0 * L * L
         return float(math.sqrt(max(cov[1, 1], 0.0) + self.config.map_error_sigma_m**2 + bend**2))
 
@@ -430,7 +442,7 @@ class LocalizationChain:
                 cloud,
                 self._target(int(V.submap_ids[self._trunk])),
                 T_sv_prior,
-                self.config.registration,
+                self.registration,
                 prior=prior,
             )
             ratio = float(res.matched_ratio)

@@ -73,6 +73,17 @@ class DeformationConfig:
     information from the scan) and a bent one a loose one. None: fixed ``strain_sigma``."""
     sigma_bounds: tuple[float, float] = (0.003, 0.06)
     """Range the learnt local spread is kept in, dimensionless."""
+    range_scale_m: float | None = 16.0
+    """Weigh each scan point by a Gaussian of its horizontal range with this scale, metres
+    (the registration's ``distance_scale_m``; None: no range weighting). A reconstruction's
+    bends are not one strain over a scan: a drift of ~50 m wavelength curves across the
+    LiDAR's 40 m, and the far features' misfit pulls the pose sideways by about
+    ``curvature x range^2 / 2``. Fitting the twin's realistic parking map exactly (its known
+    distortion, no noise), one strain about the robot misplaces it by 11.6 cm rms laterally
+    with every feature weighed alike, 8.7 cm at 12 m; that bias tracks the closed-loop
+    localization error (correlation 0.85). Closed loop, whole route, seed 0: 10.4-10.7 /
+    22.5-23.6 cm (rms / max) unweighted, 9.4 / 21.7 cm at 16 m, 9.5 / 32.6 cm at 10 m (too few
+    near features: a moved car or a floater then dominates)."""
 
     def __post_init__(self) -> None:
         for name in ("strain_sigma", "correlation_length_m", "curvature_window_m"):
@@ -82,6 +93,12 @@ class DeformationConfig:
         if not (math.isfinite(self.global_sigma) and self.global_sigma >= 0):
             raise ConfigError(
                 f"DeformationConfig.global_sigma must be >= 0, got {self.global_sigma}"
+            )
+        if self.range_scale_m is not None and not (
+            math.isfinite(self.range_scale_m) and self.range_scale_m > 0
+        ):
+            raise ConfigError(
+                f"DeformationConfig.range_scale_m must be > 0 (or None), got {self.range_scale_m}"
             )
         lo, hi = self.sigma_bounds
         if self.adapt_length_m is not None and not (
