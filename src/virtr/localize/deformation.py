@@ -78,12 +78,13 @@ class DeformationConfig:
     (the registration's ``distance_scale_m``; None: no range weighting). A reconstruction's
     bends are not one strain over a scan: a drift of ~50 m wavelength curves across the
     LiDAR's 40 m, and the far features' misfit pulls the pose sideways by about
-    ``curvature x range^2 / 2``. Fitting the twin's realistic parking map exactly (its known
-    distortion, no noise), one strain about the robot misplaces it by 11.6 cm rms laterally
-    with every feature weighed alike, 8.7 cm at 12 m; that bias tracks the closed-loop
-    localization error (correlation 0.85). Closed loop, whole route, seed 0: 10.4-10.7 /
-    22.5-23.6 cm (rms / max) unweighted, 9.4 / 21.7 cm at 16 m, 9.5 / 32.6 cm at 10 m (too few
-    near features: a moved car or a floater then dominates)."""
+    ``curvature x range^2 / 2``. Fitted to the twin's realistic parking map with its known
+    distortion and no noise (``benchmarks/bench_strain_bias.py``), one strain about the robot
+    misplaces it by 11.6 cm rms laterally with every feature weighed alike, 10.0 cm at 16 m
+    and 8.8 cm at 12 m, and that bias tracks the closed-loop localization error (correlation
+    0.85). Closed loop, whole route, seed 0: 10.4-10.7 / 22.5-23.6 cm (rms / max) unweighted,
+    9.4 / 21.7 cm at 16 m, 9.5 / 32.6 cm at 10 m (too few near features: a moved car or a
+    floater then dominates)."""
 
     def __post_init__(self) -> None:
         for name in ("strain_sigma", "correlation_length_m", "curvature_window_m"):
