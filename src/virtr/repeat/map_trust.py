@@ -16,7 +16,9 @@ side of the robot a strain and a sideways shift look alike. So ``auto`` picks pe
 ``rigid`` (the paper's: unfused, rigid) and the two modes above can also be asked for.
 Twin, parking, the model's default error model (5 cm noise, 5 cm drift): true lateral RMSE
 2.5 cm metric, 2.8 cm rigid, 3.7 cm deformable; realistic error model (10 cm noise, 0.3 m
-drift, 1 % scale): 10.6 cm deformable (closed loop, 2026-12-16).
+drift, 1 % scale): 10.6 cm deformable (closed loop, 2026-12-16), 9.4 cm with the deformable
+mode's range weight (:attr:`~virtr.localize.deformation.DeformationConfig.range_scale_m`,
+2026-12-22).
 
 :func:`estimator_for_map` also widens the estimator's LiDAR range to the map's
 ``scan_range_m`` where the map extended feature-poor submaps with distant structure
