@@ -12,7 +12,14 @@ from virtr.core import se3
 from virtr.core.errors import DataError, InputError
 from virtr.core.types import Scan
 from virtr.repeat.faults import NO_FAULTS, ScanFaults
-from virtr.repeat.record import LOG_FIELDS, RunLog, new_run_id, repeat_vertices, write_run
+from virtr.repeat.record import (
+    LOG_FIELDS,
+    RunLog,
+    new_run_id,
+    repeat_vertices,
+    reserve_run_id,
+    write_run,
+)
 
 
 def _row(k: int, x: float, accepted: bool = True) -> dict:
@@ -36,6 +43,48 @@ def _row(k: int, x: float, accepted: bool = True) -> dict:
         strain_map=np.zeros(5),
         T_world_base_true=T,
     )
+
+
+def test_repeats_started_together_hold_distinct_run_ids(tmp_path: Path) -> None:
+    import threading
+
+    log = RunLog()
+    for k in range(3):
+        log.append(**_row(k, 0.1 * k))
+    held: list[str] = []
+    lock = threading.Lock()
+    gate = threading.Barrier(8)
+    written = threading.Event()
+
+    def repeat() -> None:
+        gate.wait()
+        with reserve_run_id(tmp_path, "r1") as rid:
+            with lock:
+                held.append(rid)
+            written.wait(5.0)  # all eight hold their ids at once, then write
+            write_run(tmp_path, "r1", rid, log, {}, {"completed": True})
+
+    threads = [threading.Thread(target=repeat) for _ in range(8)]
+    for t in threads:
+        t.start()
+    while len(held) < 8 and any(t.is_alive() for t in threads):
+        threading.Event().wait(0.01)
+    written.set()
+    for t in threads:
+        t.join(10.0)
+    assert sorted(held) == [f"repeat-{k:03d}" for k in range(1, 9)]
+    runs = tmp_path / "runs" / "r1"
+    assert sorted(p.name for p in runs.iterdir()) == sorted(held)  # reservations gone
+    assert new_run_id(tmp_path, "r1") == "repeat-009"
+
+
+def test_a_failed_run_releases_its_reserved_id(tmp_path: Path) -> None:
+    with pytest.raises(RuntimeError), reserve_run_id(tmp_path, "r1", prefix="robot") as rid:
+        assert rid == "robot-001"
+        assert new_run_id(tmp_path, "r1", prefix="robot") == "robot-002"  # held
+        raise RuntimeError("the physics failed")
+    assert not any((tmp_path / "runs" / "r1").iterdir())
+    assert new_run_id(tmp_path, "r1", prefix="robot") == "robot-001"
 
 
 def test_run_log_and_folder(tmp_path: Path) -> None:

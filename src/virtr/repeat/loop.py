@@ -46,8 +46,8 @@ from virtr.repeat.map_trust import MODES, estimator_for_map
 from virtr.repeat.record import (
     STATE_CODES,
     RunLog,
-    new_run_id,
     repeat_vertices,
+    reserve_run_id,
     write_run,
 )
 from virtr.repeat.teachmap import TeachMap, open_teach_map
@@ -210,7 +210,8 @@ def run_repeat(
     with ExitStack() as stack:
         tmap: TeachMap = open_teach_map(site, route)
         stack.callback(tmap.close)
-        run_id = run_id or new_run_id(site, route)
+        if run_id is None:
+            run_id = stack.enter_context(reserve_run_id(site, route))
         world = _world(site, cfg)
         truth = teach_to_truth(site, tmap.source)
         V = tmap.vertices

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,14 +99,49 @@ def runs_dir(site_dir: str | os.PathLike[str], route: str) -> Path:
     return Path(site_dir) / "runs" / route
 
 
+RESERVED_PREFIX = ".reserved-"
+"""A run id being recorded is held by an empty folder ``SITE/runs/<route>/.reserved-<id>``
+(:func:`reserve_run_id`); listings skip hidden names."""
+
+
 def new_run_id(site_dir: str | os.PathLike[str], route: str, prefix: str = "repeat") -> str:
-    """The next free ``<prefix>-NNN`` under ``SITE/runs/<route>``."""
+    """The next ``<prefix>-NNN`` under ``SITE/runs/<route>`` neither written nor reserved."""
     d = runs_dir(site_dir, route)
-    used = {p.name for p in d.iterdir()} if d.is_dir() else set()
+    used = {p.name.removeprefix(RESERVED_PREFIX) for p in d.iterdir()} if d.is_dir() else set()
     k = 1
     while f"{prefix}-{k:03d}" in used:
         k += 1
     return f"{prefix}-{k:03d}"
+
+
+@contextmanager
+def reserve_run_id(
+    site_dir: str | os.PathLike[str], route: str, prefix: str = "repeat"
+) -> Iterator[str]:
+    """Hold the next free run id while a run is recorded; yields it.
+
+    Two repeats of one route started together (two shells, a script running several) would
+    otherwise both pick the same next id, and the second would fail only when it writes its
+    finished run. The id is held by creating its reservation folder (``os.mkdir``: atomic,
+    so one process wins and the other takes the next id); the reservation goes when the block
+    ends, whether the run was written or not. One left by a killed process only makes later
+    runs skip its number.
+    """
+    d = runs_dir(site_dir, route)
+    d.mkdir(parents=True, exist_ok=True)
+    while True:
+        run_id = new_run_id(site_dir, route, prefix)
+        mark = d / f"{RESERVED_PREFIX}{run_id}"
+        try:
+            os.mkdir(mark)
+        except FileExistsError:
+            continue  # another process reserved it between the listing and the mkdir
+        break
+    try:
+        yield run_id
+    finally:
+        with suppress(OSError):
+            os.rmdir(mark)
 
 
 def write_run(

@@ -44,7 +44,7 @@ from virtr.io.ros2dds.codec import decode
 from virtr.io.ros2dds.names import resolve_topic
 from virtr.localize.pipeline import RepeatEstimator
 from virtr.repeat.map_trust import estimator_for_map
-from virtr.repeat.record import RunLog, new_run_id
+from virtr.repeat.record import RunLog, reserve_run_id
 from virtr.repeat.teachmap import open_teach_map
 from virtr.robot.commander import Commander, CommanderSpec
 from virtr.robot.config import CMD_TYPES, RobotRepeatConfig
@@ -91,7 +91,8 @@ def run_robot_repeat(  # noqa: C901, PLR0915 (one recipe, read top to bottom)
     with ExitStack() as stack:
         tmap = open_teach_map(site, route)
         stack.callback(tmap.close)
-        run_id = run_id or new_run_id(site, route, prefix="robot")
+        if run_id is None:
+            run_id = stack.enter_context(reserve_run_id(site, route, prefix="robot"))
         V = tmap.vertices
         est_cfg, mode, mode_reason = estimator_for_map(
             cfg.estimator, site, tmap.source, tmap.metadata, cfg.localization
