@@ -82,9 +82,10 @@ class DeformationConfig:
     distortion and no noise (``benchmarks/bench_strain_bias.py``), one strain about the robot
     misplaces it by 11.6 cm rms laterally with every feature weighed alike, 10.0 cm at 16 m
     and 8.8 cm at 12 m, and that bias tracks the closed-loop localization error (correlation
-    0.85). Closed loop, whole route, seed 0: 10.4-10.7 / 22.5-23.6 cm (rms / max) unweighted,
-    9.4 / 21.7 cm at 16 m, 9.5 / 32.6 cm at 10 m (too few near features: a moved car or a
-    floater then dominates)."""
+    0.85). Closed loop, whole route: parking 10.4-10.7 / 22.5-23.6 cm (rms / max) unweighted,
+    8.9-9.4 / 20.9-21.7 cm at 16 m (seeds 0-2), 9.5 / 32.6 cm at 10 m (too few near features:
+    a moved car or a floater then dominates); dome 10.4-11.0 cm unweighted, 9.7-10.7 cm at
+    16 m."""
 
     def __post_init__(self) -> None:
         for name in ("strain_sigma", "correlation_length_m", "curvature_window_m"):
