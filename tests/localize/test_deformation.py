@@ -62,21 +62,26 @@ def _street(seed: int = 0) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def _strained_case(E: np.ndarray, seed: int = 0):
-    """A metric scan at a robot pose and a map stretched by E about a far centre."""
+def _distorted_case(f, scan_range_m: float, noise_m: float, seed: int = 0):
+    """A metric scan (base frame, within ``scan_range_m``, noise ``noise_m``) at a robot pose
+    in :func:`_street`, the submap target of the world distorted by ``f`` ((N, 3) -> (N, 3),
+    world to map), the true pose and where ``f`` puts the robot in the map."""
     world = _street(seed)
     T_world_base = se3.pose_from_xyz_yaw(2.0, -1.0, 0.0, 0.3)
+    local = transform_points(se3.inverse(T_world_base), world)
+    scan = local[np.linalg.norm(local[:, :2], axis=1) < scan_range_m]
+    scan = scan + np.random.default_rng(seed + 1).normal(0, noise_m, scan.shape)
+    return scan, make_target(f(world)), T_world_base, f(T_world_base[:3, 3][None])[0]
+
+
+def _strained_case(E: np.ndarray, seed: int = 0):
+    """A metric scan at a robot pose and a map stretched by E about a far centre."""
     centre = np.array([-20.0, 15.0, 0.0])
 
     def f(p: np.ndarray) -> np.ndarray:
         return centre + (p - centre) @ (np.eye(3) + E).T
 
-    local = transform_points(se3.inverse(T_world_base), world)
-    scan = local[np.linalg.norm(local[:, :2], axis=1) < 25.0]
-    scan = scan + np.random.default_rng(seed + 1).normal(0, 0.01, scan.shape)
-    target = make_target(f(world))
-    robot_in_map = f(T_world_base[:3, 3][None])[0]
-    return scan, target, T_world_base, robot_in_map
+    return _distorted_case(f, scan_range_m=25.0, noise_m=0.01, seed=seed)
 
 
 E_TRUE = strain_matrix([0.02, -0.015, 0.008, 0.0, 0.0])
@@ -254,18 +259,13 @@ def test_the_local_spread_is_learnt_from_the_route(spread: float, expect: float)
 def _bent_case(phase_rad: float):
     """A metric scan and a map bent by a 50 m-wavelength sideways drift of 0.25 m (the kind a
     drone reconstruction shows: not one strain over a 40 m scan)."""
-    world = _street(0)
     u = np.array([0.6, 0.8])
 
     def f(p: np.ndarray) -> np.ndarray:
         a = 2 * np.pi * (p[:, :2] @ u) / 50.0 + phase_rad
         return p + np.outer(np.sin(a), [0.0, 0.25, 0.0])
 
-    T_world_base = se3.pose_from_xyz_yaw(2.0, -1.0, 0.0, 0.3)
-    local = transform_points(se3.inverse(T_world_base), world)
-    scan = local[np.linalg.norm(local[:, :2], axis=1) < 40.0]
-    scan = scan + np.random.default_rng(1).normal(0, 0.02, scan.shape)
-    return scan, make_target(f(world)), T_world_base, f(T_world_base[:3, 3][None])[0]
+    return _distorted_case(f, scan_range_m=40.0, noise_m=0.02)
 
 
 def test_the_deformable_chain_weighs_near_features_on_a_bent_map() -> None:
