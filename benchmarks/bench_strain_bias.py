@@ -13,8 +13,15 @@ into the reconstruction with the known distortion, and fits translation and a 2-
 prints the lateral error of the fitted robot position against where the distortion truly puts
 it, rms and max over the route. Needs a site made with the model backend and a taught route.
 
+With ``--exact-strain`` it also fits with the linear map held at the distortion's exact
+Jacobian at the robot (only the translation, and with ``--curvature`` the second-order terms,
+fitted): the floor of any estimator that knew the local strain perfectly. Where that floor is
+as high as the estimated strain's, the error is not the strain estimate's but the distortion's
+higher orders over the features the scan sees: a bend no low-order model about the robot
+follows (a drift of ~50 m wavelength is most of a period across a 40 m scan's diameter).
+
     python benchmarks/bench_strain_bias.py --site SITE [--route default] [--every-m 2]
-        [--scales none 20 16 12 8] [--curvature]
+        [--scales none 20 16 12 8] [--curvature] [--exact-strain]
 """
 
 from __future__ import annotations
@@ -62,6 +69,7 @@ def fit_lateral_bias(
     lateral_xy: np.ndarray,
     scale_m: float | None,
     curvature: bool,
+    linear_known: np.ndarray | None = None,
 ) -> float:
     """Lateral error (m) of the fitted robot position, point-to-plane, weighted MAP.
 
@@ -73,20 +81,26 @@ def fit_lateral_bias(
         lateral_xy: (2,) unit lateral direction of the path in the reconstruction.
         scale_m: Gaussian range weight scale (None: uniform).
         curvature: also fit second-order terms (x^2 / 2, x y, y^2 / 2 per axis).
+        linear_known: (2, 2) the linear map (deformation gradient minus identity) to hold
+            fixed instead of fitting it (None: fit it under the 3 % prior).
     """
     x, y = p_rel_m[:, 0], p_rel_m[:, 1]
     n0, n1 = n_xy[:, 0], n_xy[:, 1]
-    cols = [n0, n1, n0 * x, n0 * y, n1 * x, n1 * y]
+    b = ((q_rel_m - p_rel_m)[:, :2] * n_xy).sum(axis=1)
+    cols = [n0, n1]
+    prior = [0.0, 0.0]
+    if linear_known is None:
+        cols += [n0 * x, n0 * y, n1 * x, n1 * y]
+        prior += [1.0 / STRAIN_PRIOR**2] * 4
+    else:
+        b = b - ((p_rel_m[:, :2] @ np.asarray(linear_known).T) * n_xy).sum(axis=1)
     if curvature:
         cols += [n * f for n in (n0, n1) for f in (x * x / 2, x * y, y * y / 2)]
+        prior += [1.0 / CURVATURE_PRIOR_PER_M**2] * 6
     A = np.column_stack(cols)
-    b = ((q_rel_m - p_rel_m)[:, :2] * n_xy).sum(axis=1)
     r2 = x * x + y * y
     w = np.ones_like(r2) if scale_m is None else np.exp(-0.5 * r2 / scale_m**2)
     w = w / RESIDUAL_SIGMA_M**2
-    prior = np.zeros(A.shape[1])
-    prior[2:6] = 1.0 / STRAIN_PRIOR**2
-    prior[6:] = 1.0 / CURVATURE_PRIOR_PER_M**2
     H = (A * w[:, None]).T @ A + np.diag(prior)
     sol = np.linalg.solve(H, (A * w[:, None]).T @ b)
     return float(sol[:2] @ lateral_xy)
@@ -99,6 +113,11 @@ def main() -> None:
     ap.add_argument("--every-m", type=float, default=2.0, help="pose spacing along the route")
     ap.add_argument("--scales", nargs="+", default=["none", "20", "16", "12", "8"])
     ap.add_argument("--curvature", action="store_true", help="also fit second-order terms")
+    ap.add_argument(
+        "--exact-strain",
+        action="store_true",
+        help="also fit with the linear map held at the distortion's exact Jacobian",
+    )
     ap.add_argument("--points", type=int, default=4000, help="points per pose")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -123,24 +142,34 @@ def main() -> None:
         if len(idx) > args.points:
             idx = rng.choice(idx, args.points, replace=False)
         cases.append((pts[idx] - c_true, mapping.truth_to_recon(pts[idx]) - c_map, n_xy[idx]))
+    # the exact linear map at each robot: scale plus the drift's Jacobian, minus identity
+    exact = mapping.scale * np.eye(2) + mapping.drift_jacobian_xy(robot_true[:, :2]) - np.eye(2)
     print(f"{args.site} route {args.route}: {len(pick)} poses every {args.every_m} m")
-    for curvature in (False, True) if args.curvature else (False,):
-        for name in args.scales:
-            scale = None if name == "none" else float(name)
-            err = np.array(
-                [
-                    fit_lateral_bias(p, q, n, lat, scale, curvature) if len(p) >= 50 else math.nan
-                    for (p, q, n), lat in zip(cases, lateral, strict=True)
-                ]
-            )
-            ok = np.isfinite(err)
-            model = "strain + curvature" if curvature else "strain"
-            rms_cm = 100 * np.sqrt(np.mean(err[ok] ** 2))
-            max_cm = 100 * np.abs(err[ok]).max()
-            print(
-                f"  {model:18s} range weight {name:>5s}: lateral error rms {rms_cm:5.1f} cm, "
-                f"max {max_cm:5.1f} cm ({ok.sum()} poses with >= 50 points)"
-            )
+    for linear in ("fitted", "exact") if args.exact_strain else ("fitted",):
+        for curvature in (False, True) if args.curvature else (False,):
+            for name in args.scales:
+                scale = None if name == "none" else float(name)
+                err = np.array(
+                    [
+                        fit_lateral_bias(
+                            p, q, n, lat, scale, curvature, J if linear == "exact" else None
+                        )
+                        if len(p) >= 50
+                        else math.nan
+                        for (p, q, n), lat, J in zip(cases, lateral, exact, strict=True)
+                    ]
+                )
+                ok = np.isfinite(err)
+                model = ("strain" if linear == "fitted" else "exact strain") + (
+                    " + curvature" if curvature else ""
+                )
+                rms_cm = 100 * np.sqrt(np.mean(err[ok] ** 2))
+                worst = int(np.nanargmax(np.abs(err)))
+                print(
+                    f"  {model:24s} range weight {name:>5s}: lateral error rms {rms_cm:5.1f} cm, "
+                    f"max {100 * abs(err[worst]):5.1f} cm at {s[pick[worst]]:5.1f} m "
+                    f"({ok.sum()} poses with >= 50 points)"
+                )
 
 
 if __name__ == "__main__":
