@@ -79,3 +79,20 @@ def test_prefetch_prepares_the_next_submaps_and_changes_no_estimate() -> None:
 def test_chain_config_checks_the_cache() -> None:
     with pytest.raises(ConfigError, match="target_cache"):
         ChainConfig(target_cache=1)
+
+
+def test_the_chain_with_curvature_terms_localizes_and_keeps_a_five_strain_state() -> None:
+    from virtr.localize.deformation import NUM_STRAIN, DeformationConfig
+
+    T, V, room, submaps, calls = _route()
+    cfg = ChainConfig(deformation=DeformationConfig(curvature_sigma_per_m=0.002))
+    chain = LocalizationChain(V, submaps, cfg)
+    chain.initialize(0, np.eye(4))
+    rng = np.random.default_rng(0)
+    for k in range(8):
+        T_odom = se3.pose_from_xyz_yaw(0.25 * k, 0.0, 0.0, 0.0)
+        scan_base = room - T_odom[:3, 3] + rng.normal(0.0, 0.01, room.shape)
+        out = chain.update(10**8 * k, T_odom, scan_base[::3])
+        assert out.accepted
+        assert out.strain_map.shape == (NUM_STRAIN,) and np.abs(out.strain_map).max() < 0.01
+    assert abs(out.T_map_base[0, 3] - 0.25 * 7) < 0.02 and abs(out.T_map_base[1, 3]) < 0.02

@@ -14,11 +14,14 @@ from virtr.localize.deformation import (
     StrainFilter,
     StrainPrior,
     band_coverage,
+    bend_matrix,
+    bend_offsets,
     heading_offset_rad,
     rotate_strain,
     strain_matrix,
     strain_step,
     strain_stretches,
+    with_bend_prior,
 )
 from virtr.localize.preprocess import transform_points
 from virtr.localize.registration import (
@@ -297,3 +300,29 @@ def test_range_weighting_only_where_the_strain_is_estimated() -> None:
     assert registration_for(own).distance_scale_m == 8.0  # the registration's own wins
     with pytest.raises(ConfigError, match="range_scale_m"):
         DeformationConfig(range_scale_m=0.0)
+
+
+def test_curvature_terms_follow_a_bent_map_that_one_strain_cannot() -> None:
+    """A map bent quadratically about the robot: the strain-only fit is pulled ~20 cm off,
+    the fit with the six curvature terms recovers the pose and the bend."""
+    K_true = np.array([[0.002, -0.001, 0.0015], [-0.0015, 0.002, 0.001]])  # 1 / m
+    robot_world = np.array([2.0, -1.0, 0.0])  # _distorted_case's robot position
+
+    def f(p: np.ndarray) -> np.ndarray:
+        out = p.copy()
+        out[:, :2] += bend_offsets(K_true, p - robot_world)
+        return out
+
+    scan, target, T0, robot_map = _distorted_case(f, scan_range_m=30.0, noise_m=0.005)
+    cfg = RegistrationConfig(max_source_points=3000)
+    strain_only = StrainPrior(np.zeros(5), np.eye(5) / 0.03**2)
+    bent = with_bend_prior(strain_only, 0.01)
+    assert bent.mean.shape == (11,) and bent.information.shape == (11, 11)
+    flat = register(scan, target, T0, cfg, prior=RegistrationPrior(strain=strain_only))
+    de = register(scan, target, T0, cfg, prior=RegistrationPrior(strain=bent))
+    assert np.linalg.norm(flat.T_target_source[:2, 3] - robot_map[:2]) > 0.10
+    assert np.linalg.norm(de.T_target_source[:2, 3] - robot_map[:2]) < 0.01
+    np.testing.assert_allclose(bend_matrix(de.strain), K_true, atol=2e-4)
+    assert de.strain.shape == (11,) and de.covariance.shape == (17, 17)
+    with pytest.raises(ConfigError, match="curvature_sigma_per_m"):
+        DeformationConfig(curvature_sigma_per_m=-1.0)

@@ -56,6 +56,7 @@ from virtr.localize.deformation import (
     heading_offset_rad,
     strain_step,
     turn_heading,
+    with_bend_prior,
 )
 from virtr.localize.health import DEAD_RECKONING, LOST, HealthConfig, HealthMonitor
 from virtr.localize.registration import RegistrationConfig, RegistrationPrior, register
@@ -390,6 +391,9 @@ class LocalizationChain:
         if self.strain is not None:
             strain = self.strain.prior_in(T_map_sv, self._odom_dist_m - self._strain_dist_m)
             self._strain_dist_m = self._odom_dist_m
+            bend_sigma = self.strain.config.curvature_sigma_per_m
+            if bend_sigma is not None:
+                strain = with_bend_prior(strain, bend_sigma)
         pose_info = None
         if c.fuse_odometry and self._cov_base is not None and self._localized:
             pose_info = np.linalg.inv(self._cov_base)
@@ -466,8 +470,10 @@ class LocalizationChain:
                     self._cov_base = res.covariance[:6, :6].copy()
                     self._cov_map_error = res.covariance_robust
                 if res.strain is not None and res.covariance is not None:
-                    self.strain.update(T_map_sv, res.strain, res.covariance[6:, 6:])
-                    self._heading_offset = heading_offset_rad(T_sv_base, res.strain)
+                    k = 6 + NUM_STRAIN  # the strain; a bend estimated with it is per scan
+                    strain = res.strain[:NUM_STRAIN]
+                    self.strain.update(T_map_sv, strain, res.covariance[6:k, 6:k])
+                    self._heading_offset = heading_offset_rad(T_sv_base, strain)
                 T_trunk_prior = se3.inverse(T_sv_trunk) @ T_sv_base
             if why is None:
                 accepted, reason, self._localized = True, "", True

@@ -43,6 +43,11 @@ STRAIN_NAMES = ("exx", "eyy", "exy", "ezx", "ezy")
 strain, and the vertical shear of a map whose heights drift across the site: its ground tilts
 while its walls stay vertical, which no rotation of the scan matches)."""
 NUM_STRAIN = len(STRAIN_NAMES)
+BEND_NAMES = ("kx_xx", "kx_xy", "kx_yy", "ky_xx", "ky_xy", "ky_yy")
+"""Order of the curvature terms that may follow the strain (1 / m): the map's horizontal bend
+about the robot, C(p) = (K_x . c(p), K_y . c(p)) with c(p) = (p_x^2 / 2, p_x p_y, p_y^2 / 2)
+(:func:`bend_offsets`; ``DeformationConfig.curvature_sigma_per_m``)."""
+NUM_BEND = len(BEND_NAMES)
 
 
 @dataclass(frozen=True)
@@ -87,7 +92,26 @@ class DeformationConfig:
     a moved car or a floater then dominates); dome 10.4-11.0 cm unweighted, 9.7-10.7 cm at
     16 m."""
 
+    curvature_sigma_per_m: float | None = None
+    """Also estimate, with each localization, the map's horizontal bend about the robot
+    (second-order terms, :data:`BEND_NAMES`) under a zero-mean prior of this standard
+    deviation, 1 / m; None: one strain about the robot. A drift of amplitude A and wavelength
+    lambda bends the map by about A (2 pi / lambda)^2 (0.1 m over 50 m: 0.0016 / m), which a
+    strain alone leaves as a sideways pull of ``curvature x range^2 / 2`` on the pose. Off by
+    default: where the features lie on one side of the robot, a bend trades with the
+    translation. Twin, realistic error model, whole routes, 16 m range weight, 0.002 / m:
+    parking 7.7 / 18.5 cm true lateral RMSE / max against 9.4 / 21.7 cm without (seed 0);
+    dome 11.0 / 40.5 cm against 10.7 / 34.2 cm (seed 2), better after its first 40 m and
+    worse in them, where every feature is far and on one side."""
+
     def __post_init__(self) -> None:
+        if self.curvature_sigma_per_m is not None and not (
+            math.isfinite(self.curvature_sigma_per_m) and self.curvature_sigma_per_m > 0
+        ):
+            raise ConfigError(
+                "DeformationConfig.curvature_sigma_per_m must be > 0 (or None), got "
+                f"{self.curvature_sigma_per_m}"
+            )
         for name in ("strain_sigma", "correlation_length_m", "curvature_window_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -117,8 +141,10 @@ class StrainPrior:
     """A Gaussian prior on the strain for one registration (target frame).
 
     Attributes:
-        mean: (5,) prior strain (:data:`STRAIN_NAMES`).
-        information: (5, 5) inverse covariance, 1 / strain^2.
+        mean: (5,) prior strain (:data:`STRAIN_NAMES`), or (11,) followed by the curvature
+            terms (:data:`BEND_NAMES`, 1 / m), which the registration then estimates too.
+        information: (5, 5) or (11, 11) inverse covariance, 1 / strain^2 (m^2 for the
+            curvature terms).
     """
 
     mean: np.ndarray
@@ -129,6 +155,28 @@ def strain_matrix(strain: np.ndarray) -> np.ndarray:
     """(3, 3) deformation gradient minus identity, E, of a (5,) strain vector (STRAIN_NAMES)."""
     exx, eyy, exy, ezx, ezy = (float(v) for v in strain)
     return np.array([[exx, exy, 0.0], [exy, eyy, 0.0], [ezx, ezy, 0.0]])
+
+
+def bend_matrix(strain_and_bend: np.ndarray) -> np.ndarray:
+    """(2, 3) curvature matrix K (rows x, y; 1 / m) of an (11,) strain-and-curvature vector."""
+    return np.asarray(strain_and_bend, dtype=np.float64)[NUM_STRAIN:].reshape(2, 3)
+
+
+def bend_offsets(K: np.ndarray, points_rel_m: np.ndarray) -> np.ndarray:
+    """(N, 2) horizontal displacement C(p) of the bend K (2, 3) at (N, >= 2) points relative
+    to the robot (target frame), metres: ``K @ (p_x^2 / 2, p_x p_y, p_y^2 / 2)``."""
+    x, y = points_rel_m[:, 0], points_rel_m[:, 1]
+    return np.column_stack([0.5 * x * x, x * y, 0.5 * y * y]) @ np.asarray(K).T
+
+
+def with_bend_prior(prior: StrainPrior, sigma_per_m: float) -> StrainPrior:
+    """``prior`` extended by a zero-mean prior of ``sigma_per_m`` (1 / m) on each curvature
+    term (:data:`BEND_NAMES`; isotropic, so the same in every target frame)."""
+    n = NUM_STRAIN + NUM_BEND
+    info = np.zeros((n, n))
+    info[:NUM_STRAIN, :NUM_STRAIN] = prior.information
+    info[NUM_STRAIN:, NUM_STRAIN:] = np.eye(NUM_BEND) / sigma_per_m**2
+    return StrainPrior(np.concatenate([prior.mean, np.zeros(NUM_BEND)]), info)
 
 
 def _strain_vector(E: np.ndarray) -> np.ndarray:

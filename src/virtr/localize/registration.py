@@ -26,7 +26,13 @@ import numpy as np
 
 from virtr.core.errors import ConfigError, InputError
 from virtr.core.se3 import exp, log, validate_pose
-from virtr.localize.deformation import StrainPrior, strain_matrix
+from virtr.localize.deformation import (
+    NUM_STRAIN,
+    StrainPrior,
+    bend_matrix,
+    bend_offsets,
+    strain_matrix,
+)
 from virtr.localize.icp_kernel import KERNELS, normal_equations
 from virtr.localize.preprocess import Cloud, as_points, transform_points
 from virtr.localize.voxel_map import RegistrationTarget, make_target
@@ -219,10 +225,13 @@ class RegistrationResult:
         num_source: source points registered (after the subset).
         strain: (5,) map strain (:data:`~virtr.localize.deformation.STRAIN_NAMES`) in the
             target frame estimated with the pose
-            (:mod:`virtr.localize.deformation`), or None when registered rigidly.
-        covariance: (6, 6) or, with a strain prior, (11, 11) posterior covariance of
-            (translation, rotation[, strain]) in the source frame (m^2, rad^2, 1): the scaled
-            information plus the priors, inverted; None when registered without a prior.
+            (:mod:`virtr.localize.deformation`), followed, when the prior has them, by the
+            six curvature terms (:data:`~virtr.localize.deformation.BEND_NAMES`, 1 / m);
+            None when registered rigidly.
+        covariance: (6, 6) or, with a strain prior, (11, 11) (with curvature (17, 17))
+            posterior covariance of (translation, rotation[, strain[, curvature]]) in the
+            source frame (m^2, rad^2, 1, 1 / m^2): the scaled information plus the priors,
+            inverted; None when registered without a prior.
         covariance_robust: (6, 6) cluster-robust ("sandwich") covariance of the pose from the
             scan alone, m^2 / rad^2: ``H^-1 (sum_c g_c g_c^T) H^-1`` over 5 m cells of the
             source, so residuals that agree within a cell (a map that is locally shifted or
@@ -314,18 +323,22 @@ def _linearize(
     """Pairs, gates and the weighted normal equations at pose T (right perturbation).
 
     Residual r = n . (q - t_q) of source point p paired with target point t_q (normal n), with
-    q = t + (I + E) R p (E the strain about the robot; zero when registering rigidly). With
+    q = t + (I + E) R p + C(R p) (E the strain about the robot, zero when registering rigidly;
+    C the bend, :func:`~virtr.localize.deformation.bend_offsets`, with curvature terms). With
     ``T <- T exp(delta)``, d r / d rho = R^T n, d r / d phi = p x (R^T (n + E^T n)) and, for
     the strain components (exx, eyy, exy, ezx, ezy), n_x p'_x, n_y p'_y, n_x p'_y + n_y p'_x,
     n_z p'_x and n_z p'_y with p' = R p (:mod:`virtr.localize.icp_kernel` sums them). Returns
-    the (6, 6) or (11, 11) information and gradient; with ``cluster_m`` also the residual
+    the (6, 6), (11, 11) or (17, 17) information and gradient; with ``cluster_m`` also the residual
     scores summed per horizontal cell of that size in the source frame (for the
     cluster-robust covariance).
     """
     q = transform_points(T, src)
-    E = np.zeros((3, 3)) if strain is None else strain_matrix(strain)
+    E = np.zeros((3, 3)) if strain is None else strain_matrix(strain[:NUM_STRAIN])
+    K = np.zeros((2, 3)) if strain is None or len(strain) == NUM_STRAIN else bend_matrix(strain)
     if strain is not None:
-        q += (q - T[:3, 3]) @ E.T
+        rel = q - T[:3, 3]
+        q += rel @ E.T
+        q[:, :2] += bend_offsets(K, rel)
     pairing = pairing or _Pairing(target, 0.0, cfg.num_threads)
     idx, d2 = pairing.nearest(q)
     cells, num_cells = np.zeros(len(src), dtype=np.int64), 0
@@ -340,6 +353,8 @@ def _linearize(
         np.require(T[:3, 3], np.float64, ["C", "W"]),
         E,
         strain is not None,
+        K,
+        strain is not None and len(strain) > NUM_STRAIN,
         np.require(idx, np.int64, ["C", "W"]),
         np.require(d2, np.float64, ["C", "W"]),
         target.packed,
@@ -418,11 +433,23 @@ def _point_to_plane(src, target, T, cfg, pairing: _Pairing, prior: RegistrationP
             if (
                 np.linalg.norm(delta[:3]) < cfg.translation_tol_m
                 and np.linalg.norm(delta[3:6]) < cfg.rotation_tol_rad
-                and (e is None or np.linalg.norm(delta[6:]) < cfg.strain_tol)
+                and (e is None or _strain_step(delta[6:]) < cfg.strain_tol)
             ):
                 small = True
                 break
     return T, small, iterations, lin, e
+
+
+BEND_LEVER_M = 10.0
+"""A curvature update (1 / m) counts as the strain it makes this far from the robot (its
+step is compared with ``strain_tol`` as ``|dK| x 10 m``)."""
+
+
+def _strain_step(delta_strain: np.ndarray) -> float:
+    """Size of a strain update (5,) or strain-and-curvature update (11,), dimensionless."""
+    d = np.asarray(delta_strain)
+    bend = BEND_LEVER_M * np.linalg.norm(d[NUM_STRAIN:])
+    return float(np.hypot(np.linalg.norm(d[:NUM_STRAIN]), bend))
 
 
 ROBUST_CLUSTER_M = 5.0
