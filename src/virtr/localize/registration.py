@@ -325,11 +325,12 @@ def _linearize(
     Residual r = n . (q - t_q) of source point p paired with target point t_q (normal n), with
     q = t + (I + E) R p + C(R p) (E the strain about the robot, zero when registering rigidly;
     C the bend, :func:`~virtr.localize.deformation.bend_offsets`, with curvature terms). With
-    ``T <- T exp(delta)``, d r / d rho = R^T n, d r / d phi = p x (R^T (n + E^T n)) and, for
-    the strain components (exx, eyy, exy, ezx, ezy), n_x p'_x, n_y p'_y, n_x p'_y + n_y p'_x,
-    n_z p'_x and n_z p'_y with p' = R p (:mod:`virtr.localize.icp_kernel` sums them). Returns
-    the (6, 6), (11, 11) or (17, 17) information and gradient; with ``cluster_m`` also the residual
-    scores summed per horizontal cell of that size in the source frame (for the
+    ``T <- T exp(delta)``, d r / d rho = R^T n, d r / d phi = p x (R^T (n + G^T n)) (G = E plus
+    the bend's gradient at the point) and, for the strain components (exx, eyy, exy, ezx,
+    ezy), n_x p'_x, n_y p'_y, n_x p'_y + n_y p'_x, n_z p'_x and n_z p'_y with p' = R p, then
+    the curvature terms' n_x c(p'), n_y c(p') (:mod:`virtr.localize.icp_kernel` sums them).
+    Returns the (6, 6), (11, 11) or (17, 17) information and gradient; with ``cluster_m`` also
+    the residual scores summed per horizontal cell of that size in the source frame (for the
     cluster-robust covariance).
     """
     q = transform_points(T, src)
@@ -440,9 +441,9 @@ def _point_to_plane(src, target, T, cfg, pairing: _Pairing, prior: RegistrationP
     return T, small, iterations, lin, e
 
 
-BEND_LEVER_M = 10.0
-"""A curvature update (1 / m) counts as the strain it makes this far from the robot (its
-step is compared with ``strain_tol`` as ``|dK| x 10 m``)."""
+BEND_LEVER_M = 5.0
+"""A curvature update dK (1 / m) counts as the strain update that moves a point 10 m from the
+robot as far (``dK x 10^2 / 2 = e x 10``): ``|dK| x 5 m`` is compared with ``strain_tol``."""
 
 
 def _strain_step(delta_strain: np.ndarray) -> float:
