@@ -100,7 +100,7 @@ class DeformationConfig:
     strain alone leaves as a sideways pull of ``curvature x range^2 / 2`` on the pose. Off by
     default: where the features lie on one side of the robot, a bend trades with the
     translation. Twin, realistic error model, whole routes, 16 m range weight, 0.002 / m:
-    parking 7.7 / 18.5 cm true lateral RMSE / max against 9.4 / 21.7 cm without (seed 0);
+    parking 7.7 / 18.1 cm true lateral RMSE / max against 9.4 / 21.7 cm without (seed 0);
     dome 11.0 / 40.5 cm against 10.7 / 34.2 cm (seed 2), better after its first 40 m and
     worse in them, where every feature is far and on one side."""
 

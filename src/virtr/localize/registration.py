@@ -131,7 +131,9 @@ class RegistrationConfig:
     is best approximated by one similarity, so localization against a reconstruction trusts
     the near features more."""
     strain_tol: float = 1e-4
-    """With a strain prior, a stage also needs the strain update below this to end."""
+    """With a strain prior, a stage also needs the strain update below this to end (not the
+    curvature terms' when they are estimated: they settle with the pose and the strain, and
+    a test on them, at |dK| x 5 m, left 6 % of parking's registrations unconverged)."""
     reuse_pairs_m: float = 0.03
     """An iteration keeps the previous one's nearest neighbours (and recomputes their
     distances) while no source point has moved more than this since they were searched,
@@ -434,23 +436,11 @@ def _point_to_plane(src, target, T, cfg, pairing: _Pairing, prior: RegistrationP
             if (
                 np.linalg.norm(delta[:3]) < cfg.translation_tol_m
                 and np.linalg.norm(delta[3:6]) < cfg.rotation_tol_rad
-                and (e is None or _strain_step(delta[6:]) < cfg.strain_tol)
+                and (e is None or np.linalg.norm(delta[6 : 6 + NUM_STRAIN]) < cfg.strain_tol)
             ):
                 small = True
                 break
     return T, small, iterations, lin, e
-
-
-BEND_LEVER_M = 5.0
-"""A curvature update dK (1 / m) counts as the strain update that moves a point 10 m from the
-robot as far (``dK x 10^2 / 2 = e x 10``): ``|dK| x 5 m`` is compared with ``strain_tol``."""
-
-
-def _strain_step(delta_strain: np.ndarray) -> float:
-    """Size of a strain update (5,) or strain-and-curvature update (11,), dimensionless."""
-    d = np.asarray(delta_strain)
-    bend = BEND_LEVER_M * np.linalg.norm(d[NUM_STRAIN:])
-    return float(np.hypot(np.linalg.norm(d[:NUM_STRAIN]), bend))
 
 
 ROBUST_CLUSTER_M = 5.0
