@@ -69,10 +69,13 @@ def test_hold_w_turn_stop_save_in_chromium(ui_site, tmp_path):
         _wait(driver, "window.__virtr.last.rec === 'recording'")
         body = driver.find_element(By.TAG_NAME, "body")
         ActionChains(driver).move_to_element(body).key_down("w").perform()
+        t_down = driver.execute_script("return window.__virtr.last.t")
         time.sleep(3.0)
         ActionChains(driver).key_down("a").perform()  # turn left while driving
         time.sleep(2.0)
         ActionChains(driver).key_up("a").key_up("w").perform()  # stop
+        # the twin's time the keys were held: a busy machine runs it in slow motion
+        hold_s = driver.execute_script("return window.__virtr.last.t") - t_down
         _wait(driver, "Math.abs(window.__virtr.last.v_mps) < 0.03", 10.0)
         st = driver.execute_script("return window.__virtr.last")
         hz = driver.execute_script("return window.__virtr.stateHz")
@@ -106,8 +109,12 @@ def test_hold_w_turn_stop_save_in_chromium(ui_site, tmp_path):
     xy = tp.xy_m
     step = np.linalg.norm(np.diff(xy, axis=0), axis=1)
     length = float(step.sum())
-    # 3 s straight (1 m/s^2 ramp to 1.5 m/s), 2 s turning, ~1.5 s to stop: 6 to 11 m.
-    assert 6.0 < length < 11.0, length
+    # 3 s straight (1 m/s^2 ramp to 1.5 m/s), 2 s turning, ~1.5 s to stop: ~7.5 m in 5 s of
+    # the twin's time (the ramp costs 0.75 s of full speed; the stop adds 1.1 m). On a busy
+    # machine fewer twin seconds pass in the 5 s of wall time.
+    assert 2.0 < hold_s < 6.0, hold_s
+    expected = 1.5 * (hold_s - 0.75) + 1.125
+    assert 0.8 * expected < length < 11.0, (length, hold_s)
     yaw = np.unwrap(np.asarray(se3.yaw_of(tp.T_map_base)))
     s = np.cumsum(np.r_[0, step])
     straight = s < 2.5
