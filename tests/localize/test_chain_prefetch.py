@@ -96,3 +96,23 @@ def test_the_chain_with_curvature_terms_localizes_and_keeps_a_five_strain_state(
         assert out.accepted
         assert out.strain_map.shape == (NUM_STRAIN,) and np.abs(out.strain_map).max() < 0.01
     assert abs(out.T_map_base[0, 3] - 0.25 * 7) < 0.02 and abs(out.T_map_base[1, 3]) < 0.02
+
+
+def test_a_bend_that_trades_with_the_position_is_dropped_for_the_strain_alone() -> None:
+    from virtr.localize.deformation import DeformationConfig
+
+    T, V, room, submaps, calls = _route()
+    strain_only = ChainConfig(deformation=DeformationConfig())
+    always_refit = ChainConfig(
+        deformation=DeformationConfig(curvature_sigma_per_m=0.002, curvature_max_inflation=1.0)
+    )
+    chains = [LocalizationChain(V, submaps, c) for c in (strain_only, always_refit)]
+    for c in chains:
+        c.initialize(0, np.eye(4))
+    rng = np.random.default_rng(0)
+    for k in range(5):
+        T_odom = se3.pose_from_xyz_yaw(0.25 * k, 0.0, 0.0, 0.0)
+        scan_base = (room - T_odom[:3, 3] + rng.normal(0.0, 0.01, room.shape))[::3]
+        a, b = (c.update(10**8 * k, T_odom, scan_base) for c in chains)
+        np.testing.assert_allclose(a.T_map_base, b.T_map_base, atol=1e-12)
+        np.testing.assert_allclose(a.strain_map, b.strain_map, atol=1e-12)

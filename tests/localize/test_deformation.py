@@ -14,6 +14,7 @@ from virtr.localize.deformation import (
     StrainFilter,
     StrainPrior,
     band_coverage,
+    bend_inflation,
     bend_matrix,
     bend_offsets,
     heading_offset_rad,
@@ -326,3 +327,18 @@ def test_curvature_terms_follow_a_bent_map_that_one_strain_cannot() -> None:
     assert de.strain.shape == (11,) and de.covariance.shape == (17, 17)
     with pytest.raises(ConfigError, match="curvature_sigma_per_m"):
         DeformationConfig(curvature_sigma_per_m=-1.0)
+
+
+def test_bend_inflation_grows_when_only_far_features_pin_the_pose() -> None:
+    scan, target, T0, _ = _bent_case(0.0)
+    prior = RegistrationPrior(
+        strain=with_bend_prior(StrainPrior(np.zeros(5), np.eye(5) / 0.03**2), 0.002)
+    )
+    reg = RegistrationConfig(max_source_points=2000)
+    near_and_far = register(scan, target, T0, reg, prior=prior)
+    far = scan[np.hypot(scan[:, 0], scan[:, 1]) > 12.0]
+    only_far = register(far, target, T0, reg, prior=prior)
+    a, b = bend_inflation(near_and_far.covariance), bend_inflation(only_far.covariance)
+    assert 1.0 <= a < b and b > 3.0, (a, b)
+    with pytest.raises(ConfigError, match="curvature_max_inflation"):
+        DeformationConfig(curvature_max_inflation=0.5)

@@ -53,13 +53,19 @@ from virtr.localize.deformation import (
     NUM_STRAIN,
     DeformationConfig,
     StrainFilter,
+    bend_inflation,
     heading_offset_rad,
     strain_step,
     turn_heading,
     with_bend_prior,
 )
 from virtr.localize.health import DEAD_RECKONING, LOST, HealthConfig, HealthMonitor
-from virtr.localize.registration import RegistrationConfig, RegistrationPrior, register
+from virtr.localize.registration import (
+    RegistrationConfig,
+    RegistrationPrior,
+    RegistrationResult,
+    register,
+)
 from virtr.localize.voxel_map import TargetBuild
 
 SubmapSource = Callable[[int], Submap]
@@ -391,15 +397,34 @@ class LocalizationChain:
         if self.strain is not None:
             strain = self.strain.prior_in(T_map_sv, self._odom_dist_m - self._strain_dist_m)
             self._strain_dist_m = self._odom_dist_m
-            bend_sigma = self.strain.config.curvature_sigma_per_m
-            if bend_sigma is not None:
-                strain = with_bend_prior(strain, bend_sigma)
         pose_info = None
         if c.fuse_odometry and self._cov_base is not None and self._localized:
             pose_info = np.linalg.inv(self._cov_base)
         if strain is None and pose_info is None and not c.fuse_odometry:
             return None
         return RegistrationPrior(pose_info, strain, c.residual_sigma_m, c.effective_points)
+
+    def _register(
+        self,
+        cloud: object,
+        submap_id: int,
+        T_sv_prior: np.ndarray,
+        prior: RegistrationPrior | None,
+    ) -> RegistrationResult:
+        """Register the scan to a submap; with the curvature terms configured, first with the
+        bend, and again with the strain alone when the bend would trade with the sideways
+        position (:func:`~virtr.localize.deformation.bend_inflation`)."""
+        target = self._target(submap_id)
+        d = None if self.strain is None else self.strain.config
+        if prior is None or prior.strain is None or d is None or d.curvature_sigma_per_m is None:
+            return register(cloud, target, T_sv_prior, self.registration, prior=prior)
+        bent = replace(prior, strain=with_bend_prior(prior.strain, d.curvature_sigma_per_m))
+        res = register(cloud, target, T_sv_prior, self.registration, prior=bent)
+        if res.covariance is not None and bend_inflation(res.covariance) <= (
+            d.curvature_max_inflation
+        ):
+            return res
+        return register(cloud, target, T_sv_prior, self.registration, prior=prior)
 
     def _search_trunk(self, T_map_prior: np.ndarray) -> int:
         c = self.config
@@ -442,13 +467,7 @@ class LocalizationChain:
             T_sv_prior = T_sv_trunk @ T_trunk_prior
             T_map_sv = V.T_map_vertex[self._trunk] @ se3.inverse(T_sv_trunk)
             prior = self._prior(T_map_sv)
-            res = register(
-                cloud,
-                self._target(int(V.submap_ids[self._trunk])),
-                T_sv_prior,
-                self.registration,
-                prior=prior,
-            )
+            res = self._register(cloud, int(V.submap_ids[self._trunk]), T_sv_prior, prior)
             ratio = float(res.matched_ratio)
             eig = float(res.hessian_eigenvalues[0])
             change = se3.relative(T_sv_prior, res.T_target_source)

@@ -103,8 +103,17 @@ class DeformationConfig:
     parking 7.7 / 18.1 cm true lateral RMSE / max against 9.4 / 21.7 cm without (seed 0);
     dome 11.0 / 40.5 cm against 10.7 / 34.2 cm (seed 2), better after its first 40 m and
     worse in them, where every feature is far and on one side."""
+    curvature_max_inflation: float = 2.0
+    """With the curvature terms, a scan whose bend widens the sideways position's variance more
+    than this many times (:func:`bend_inflation`) is registered again with the strain alone,
+    dimensionless (>= 1; math.inf: never)."""
 
     def __post_init__(self) -> None:
+        if not self.curvature_max_inflation >= 1.0:
+            raise ConfigError(
+                "DeformationConfig.curvature_max_inflation must be >= 1, got "
+                f"{self.curvature_max_inflation}"
+            )
         if self.curvature_sigma_per_m is not None and not (
             math.isfinite(self.curvature_sigma_per_m) and self.curvature_sigma_per_m > 0
         ):
@@ -177,6 +186,22 @@ def with_bend_prior(prior: StrainPrior, sigma_per_m: float) -> StrainPrior:
     info[:NUM_STRAIN, :NUM_STRAIN] = prior.information
     info[NUM_STRAIN:, NUM_STRAIN:] = np.eye(NUM_BEND) / sigma_per_m**2
     return StrainPrior(np.concatenate([prior.mean, np.zeros(NUM_BEND)]), info)
+
+
+def bend_inflation(covariance: np.ndarray) -> float:
+    """How much the bend's uncertainty widens the sideways position: the posterior variance of
+    the translation's y (base frame, index 1) over its variance were the curvature terms known,
+    of a (17, 17) registration covariance (pose, strain, curvature; >= 1, dimensionless).
+
+    Near 1 the scan tells the bend from a shift (near and far features on a side); large, the
+    two trade (every feature far and on one side), so the bend would move the robot on the
+    strength of its prior alone.
+    """
+    S = np.asarray(covariance, dtype=np.float64)
+    b = slice(6 + NUM_STRAIN, 6 + NUM_STRAIN + NUM_BEND)
+    s_yb = S[1, b]
+    known = S[1, 1] - s_yb @ np.linalg.solve(S[b, b], s_yb)
+    return float(S[1, 1] / known) if known > 0 else math.inf
 
 
 def _strain_vector(E: np.ndarray) -> np.ndarray:
