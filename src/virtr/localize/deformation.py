@@ -99,10 +99,11 @@ class DeformationConfig:
     lambda bends the map by about A (2 pi / lambda)^2 (0.1 m over 50 m: 0.0016 / m), which a
     strain alone leaves as a sideways pull of ``curvature x range^2 / 2`` on the pose. Off by
     default: where the features lie on one side of the robot, a bend trades with the
-    translation. Twin, realistic error model, whole routes, 16 m range weight, 0.002 / m:
-    parking 7.7 / 18.1 cm true lateral RMSE / max against 9.4 / 21.7 cm without (seed 0);
-    dome 11.0 / 40.5 cm against 10.7 / 34.2 cm (seed 2), better after its first 40 m and
-    worse in them, where every feature is far and on one side."""
+    translation. Twin, realistic error model, whole routes, 16 m range weight, 0.002 / m with
+    the fallback of ``curvature_max_inflation``, seeds 0-2: parking 7.7-8.5 / 17.9-19.9 cm
+    true lateral RMSE / max against 8.9-9.4 / 20.9-21.7 cm without; dome 9.5-10.3 /
+    32.8-35.7 cm against 9.7-10.7 / 25.5-34.2 cm, worse in its first 40 m, where every
+    feature is far and on one side."""
     curvature_max_inflation: float = 2.0
     """With the curvature terms, a scan whose bend widens the sideways position's variance more
     than this many times (:func:`bend_inflation`) is registered again with the strain alone,
