@@ -83,7 +83,9 @@ CASES = [
     # experiment: presets, counts, LiDAR, seeds, engine
     _e("preset-unknown", "--preset", "moon", fix=("moon", "parking")),
     _e("preset-twice", "--preset", "parking", "--preset", "parking", fix=("twice",)),
-    _e("paper-with-preset", "--paper", "--preset", "dome", fix=("--paper", "--preset")),
+    _e("paper-preset-unknown", "--paper", "--preset", "moon", fix=("moon", "parking")),
+    _e("paper-preset-twice", "--paper", "--preset", "dome", "--preset", "dome", fix=("twice",)),
+    _e("nothing-to-run", "--no-ltr", "--no-virtr", fix=("virtual", "ltr")),
     _e("paper-with-repeats", "--paper", "--repeats", "3", fix=("--paper", "drop --repeats")),
     _e("repeats-zero", "--repeats", "0", fix=("--repeats", "1 <= n <= 1000")),
     _e("repeats-negative", "--repeats", "-1", fix=("--repeats",)),

@@ -144,3 +144,33 @@ def test_weak_localization_stretches() -> None:
     s = np.arange(len(status)) * 0.3
     assert weak_stretches_m(status, s) == [(0.3, 0.9), (2.7, 3.6)]
     assert weak_stretches_m(np.zeros(5, int), s[:5]) == []
+
+
+def test_routes_and_stages_follow_the_modalities(tmp_path: Path) -> None:
+    """LT&R alone builds no reconstruction and no virtual teach; VirT&R alone no LT&R teach."""
+    from virtr.experiment.runner import SitePlan, experiment_routes
+
+    both = experiment_routes(ExperimentConfig())
+    assert both == (("virtr", "ltr"), ("world", "reconstruction", "virtual_teach", "ltr_teach"))
+    assert experiment_routes(ExperimentConfig(virtual=False)) == (("ltr",), ("world", "ltr_teach"))
+    assert experiment_routes(ExperimentConfig(ltr=False)) == (
+        ("virtr",),
+        ("world", "reconstruction", "virtual_teach"),
+    )
+    cfg = ExperimentConfig(virtual=False)
+    routes, stages = experiment_routes(cfg)
+    plan = SitePlan(tmp_path / "parking", "parking", cfg, stages, routes, 3)
+    plan.state.mark("world", {"route_length_m": 20.0})
+    assert plan.stage_job("reconstruction") is None and plan.stage_job("virtual_teach") is None
+    assert plan.stage_job("ltr_teach") is not None
+    plan.state.mark("ltr_teach", {})
+    assert [j.key for j in plan.repeat_jobs()] == [f"ltr/repeat-00{k}" for k in (1, 2, 3)]
+
+
+def test_paper_subset_keeps_the_papers_repeats_and_order() -> None:
+    from virtr.cli.experiment_cmd import paper_subset
+
+    assert paper_subset(None) == (("parking", "dome", "campus", "grassy"), (10, 10, 10, 5))
+    assert paper_subset(["grassy", "campus"]) == (("campus", "grassy"), (10, 5))
+    with pytest.raises(InputError, match="twice"):
+        paper_subset(["dome", "dome"])

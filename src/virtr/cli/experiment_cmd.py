@@ -84,7 +84,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Ray tasks with --engine ray: same results), then Table I / II, plots and an HTML "
             "report in OUT/evaluation. An interrupted run "
             "resumes where it stopped. --paper runs the paper's scale (four routes, 10, 10, 10 "
-            "and 5 repeats, about 12 km of driving)."
+            "and 5 repeats, about 24 km of driving; with --preset, some of them)."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -98,9 +98,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--paper",
         action="store_true",
-        help="the paper's four routes and repeats (10, 10, 10, 5); not with --preset, --repeats",
+        help="the paper's four routes and repeats (10, 10, 10, 5); with --preset, only those "
+        "of its routes (each with the paper's repeats); not with --repeats",
     )
     add_experiment_options(p, repeats=None, workers=2)
+    p.add_argument(
+        "--no-virtr",
+        action="store_true",
+        help="skip VirT&R (reconstruction, virtual teach, its repeats): only the LT&R baseline",
+    )
     add_engine_options(p)
     p.set_defaults(func=run_experiment_cmd)
 
@@ -125,6 +131,7 @@ def experiment_config(args: argparse.Namespace, presets: tuple[str, ...], repeat
         presets=presets,
         repeats=repeats,
         ltr=not args.no_ltr,
+        virtual=not getattr(args, "no_virtr", False),
         backend=getattr(args, "backend", "model"),
         error_preset=getattr(args, "error_preset", "ideal"),
         route_length_m=args.route_length,
@@ -142,14 +149,13 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
     from virtr.experiment.runner import PAPER, run_experiment
 
     if args.paper:
-        if args.preset:
-            raise InputError("--paper runs the paper's four presets; drop --preset, or --paper")
         if args.repeats is not None:
             raise InputError(
                 f"--paper runs the paper's repeats ({', '.join(map(str, PAPER.repeats))} per "
                 "route); drop --repeats, or --paper"
             )
-        cfg = experiment_config(args, PAPER.presets, PAPER.repeats)
+        presets, repeats = paper_subset(args.preset)
+        cfg = experiment_config(args, presets, repeats)
     else:
         presets = tuple(args.preset or ["parking"])
         repeats = DEFAULT_REPEATS if args.repeats is None else args.repeats
@@ -165,6 +171,27 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
     print_results(args.out)
     print(f"report: {report} ({(time.perf_counter() - t0) / 60:.1f} min)")
     return 0
+
+
+def paper_subset(presets: list[str] | None) -> tuple[tuple[str, ...], tuple[int, ...]]:
+    """The paper's presets and repeats, or those of the ``--preset`` ones (in the paper's order).
+
+    Raises:
+        InputError: a preset is not one of the paper's.
+    """
+    from virtr.core.errors import InputError
+    from virtr.experiment.runner import PAPER
+
+    if presets and len(set(presets)) != len(presets):
+        raise InputError("a --preset is given twice; give each preset once")
+    wanted = set(presets or PAPER.presets)
+    if unknown := sorted(wanted - set(PAPER.presets)):
+        raise InputError(
+            f"--paper runs the paper's routes ({', '.join(PAPER.presets)}); {', '.join(unknown)} "
+            "is not one of them: drop that --preset, or --paper"
+        )
+    pairs = [(p, n) for p, n in zip(PAPER.presets, PAPER.repeats, strict=True) if p in wanted]
+    return tuple(p for p, _ in pairs), tuple(n for _, n in pairs)
 
 
 def print_results(out: Path) -> None:

@@ -63,6 +63,9 @@ class ExperimentConfig:
     """Repeats of each route per preset (same length as ``presets``)."""
     ltr: bool = True
     """Also teach and repeat the LT&R baseline."""
+    virtual: bool = True
+    """Reconstruct, teach and repeat VirT&R (False: only the LT&R baseline, e.g. to run a
+    baseline's repeats on another machine)."""
     backend: str = "model"
     """Reconstruction backend: ``model`` (fast error model), ``sfm`` or ``mvs``."""
     error_preset: str = "ideal"
@@ -98,6 +101,8 @@ class ExperimentConfig:
             raise ConfigError("route_xy_m needs at least two (x, y) waypoints, or none")
         if self.workers < 1:
             raise ConfigError("workers must be >= 1")
+        if not (self.virtual or self.ltr):
+            raise ConfigError("nothing to run: keep VirT&R (virtual) or LT&R (ltr), or both")
         if self.backend not in ("model", "sfm", "mvs"):
             raise ConfigError(f"backend must be model, sfm or mvs, got {self.backend!r}")
         if self.error_preset not in ("ideal", "photogrammetry", "nerf"):
@@ -322,6 +327,13 @@ def run_plans(plans: Sequence[SitePlan], engine: Engine, progress: Progress = _n
     run_batch("repeats", [j for p in plans for j in p.repeat_jobs()])
 
 
+def experiment_routes(cfg: ExperimentConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The routes an experiment repeats and the stages it runs (in :data:`STAGES` order)."""
+    routes = ((VIRTUAL_ROUTE,) if cfg.virtual else ()) + ((LTR_ROUTE,) if cfg.ltr else ())
+    needed = {"world"} | {s for r in routes for s in (_ROUTE_STAGE[r], *_NEEDS[_ROUTE_STAGE[r]])}
+    return routes, tuple(s for s in STAGES if s in needed)
+
+
 def run_experiment(
     out_dir: str | os.PathLike[str],
     config: ExperimentConfig | None = None,
@@ -341,8 +353,7 @@ def run_experiment(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "experiment_config.json", config_to_dict(cfg))
-    routes = (VIRTUAL_ROUTE, LTR_ROUTE) if cfg.ltr else (VIRTUAL_ROUTE,)
-    stages = STAGES if cfg.ltr else STAGES[:3]
+    routes, stages = experiment_routes(cfg)
     plans = [
         SitePlan(out / preset, preset, cfg, stages, routes, n)
         for preset, n in zip(cfg.presets, cfg.repeats, strict=True)
