@@ -87,17 +87,7 @@ def test_same_tables_logs_and_graphs(both) -> None:
     rows = json.loads((local / "evaluation" / "table_ii.json").read_text())["rows"]
     assert {r["modality"] for r in rows} == {"VirT&R", "LT&R"}
     for route in ("virtr", "ltr"):
-        a, b = (d / "parking" / "runs" / route / "repeat-001" for d in both)
-        with np.load(a / "log.npz") as za, np.load(b / "log.npz") as zb:
-            assert za.files == zb.files and len(za["stamp_ns"]) > 20
-            for k in set(za.files) - TIMING_LOG:  # bit-equal
-                assert za[k].tobytes() == zb[k].tobytes(), f"{route} log.npz {k}"
-        sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
-        assert {k: v for k, v in sa.items() if k not in TIMING_SUMMARY} == {
-            k: v for k, v in sb.items() if k not in TIMING_SUMMARY
-        }
-        assert (a / "config.json").read_bytes() == (b / "config.json").read_bytes()
-        assert _graph(local / "parking", route) == _graph(distributed / "parking", route)
+        _assert_same_run(local, distributed, route)
     for rel in ("recon/cloud.ply", "routes/ltr/lidar_map.ply", "routes/virtr/teach_path.csv"):
         assert (local / "parking" / rel).read_bytes() == (
             distributed / "parking" / rel
@@ -105,6 +95,35 @@ def test_same_tables_logs_and_graphs(both) -> None:
     # what the driver left: no temporaries; the workers' scratch sites are gone
     assert not [p for p in (distributed / "parking").rglob(".*") if ".tmp" in p.name]
     assert list((Path(os.environ["VIRTR_NODE_CACHE"]) / "scratch").iterdir()) == []
+
+
+def _assert_same_run(exp_a: Path, exp_b: Path, route: str) -> None:
+    """Repeat 1 of ``route`` on parking is the same in two experiment folders: log bit-equal
+    (but the computer's times), summary, config and pose-graph rows equal."""
+    a, b = (d / "parking" / "runs" / route / "repeat-001" for d in (exp_a, exp_b))
+    with np.load(a / "log.npz") as za, np.load(b / "log.npz") as zb:
+        assert za.files == zb.files and len(za["stamp_ns"]) > 20
+        for k in set(za.files) - TIMING_LOG:  # bit-equal
+            assert za[k].tobytes() == zb[k].tobytes(), f"{route} log.npz {k}"
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    assert {k: v for k, v in sa.items() if k not in TIMING_SUMMARY} == {
+        k: v for k, v in sb.items() if k not in TIMING_SUMMARY
+    }
+    assert (a / "config.json").read_bytes() == (b / "config.json").read_bytes()
+    assert _graph(exp_a / "parking", route) == _graph(exp_b / "parking", route)
+
+
+def test_the_baseline_alone_repeats_as_beside_virtr(both, tmp_path: Path) -> None:
+    """``--no-virtr`` (``virtual=False``): no reconstruction, no virtual teach, and the LT&R
+    repeat is the one the full experiment made (so sites and modalities can run apart)."""
+    import dataclasses
+
+    run_experiment(tmp_path, dataclasses.replace(CFG, virtual=False))
+    assert not (tmp_path / "parking" / "recon").exists()
+    assert not (tmp_path / "parking" / "routes" / "virtr").exists()
+    rows = json.loads((tmp_path / "evaluation" / "table_ii.json").read_text())["rows"]
+    assert [r["modality"] for r in rows] == ["LT&R"]
+    _assert_same_run(both[0], tmp_path, "ltr")
 
 
 def test_ray_rerun_skips_what_is_done(both) -> None:

@@ -104,10 +104,13 @@ def normal_equations(
             q0 += E[0, 0] * r0 + E[0, 1] * r1 + E[0, 2] * r2
             q1 += E[1, 0] * r0 + E[1, 1] * r1 + E[1, 2] * r2
             q2 += E[2, 0] * r0 + E[2, 1] * r1 + E[2, 2] * r2
-        # G = E + dC/dp' (horizontal block) at this point
-        g00, g01, g10, g11 = E[0, 0], E[0, 1], E[1, 0], E[1, 1]
-        c0, c1, c2 = 0.5 * r0 * r0, r0 * r1, 0.5 * r1 * r1
+        # G = E + dC/dp' (horizontal block) at this point; C's monomials c (bend only)
+        g00, g01, g10, g11 = 0.0, 0.0, 0.0, 0.0
+        c0, c1, c2 = 0.0, 0.0, 0.0
+        if with_strain:
+            g00, g01, g10, g11 = E[0, 0], E[0, 1], E[1, 0], E[1, 1]
         if bend:
+            c0, c1, c2 = 0.5 * r0 * r0, r0 * r1, 0.5 * r1 * r1
             q0 += K[0, 0] * c0 + K[0, 1] * c1 + K[0, 2] * c2
             q1 += K[1, 0] * c0 + K[1, 1] * c1 + K[1, 2] * c2
             g00 += K[0, 0] * r0 + K[0, 1] * r1
