@@ -26,7 +26,8 @@ import numpy as np
 
 from virtr.core import se3
 from virtr.core.config import config_to_dict
-from virtr.core.errors import SimulationError
+from virtr.core.path import arc_length
+from virtr.core.errors import ConfigError, DataError, SimulationError
 from virtr.core.types import TeachPath
 from virtr.graph.config import AssociationConfig
 from virtr.io.provenance import record as provenance_record
@@ -55,7 +56,17 @@ class LidarTeachConfig:
     """Pilot command rate, Hz."""
     max_refused_in_a_row: int = 10
     """Sweeps the odometry may refuse in a row (each is left out of the map) before the teach
-    is aborted (1 s at 10 Hz)."""
+    is aborted (1 s at 10 Hz; the teach path's readers allow a 0.5 s gap, see
+    :func:`_check_odometry_path`)."""
+    max_length_ratio: float = 1.25
+    """Longest odometry path, as a multiple of the route the pilot drove, before the teach is
+    refused as lost (an odometry that slides on a featureless field adds length)."""
+
+    def __post_init__(self) -> None:
+        if not self.max_length_ratio >= 1.0:
+            raise ConfigError(
+                f"LidarTeachConfig.max_length_ratio must be >= 1, got {self.max_length_ratio}"
+            )
 
 
 @dataclass(frozen=True)
@@ -75,6 +86,41 @@ class LidarTeachResult:
     true_path: np.ndarray
     figures: dict
     files: dict
+
+
+def _check_odometry_path(teach: TeachPath, route_length_m: float, max_length_ratio: float) -> None:
+    """Refuse an odometry path that the teach path's readers would refuse, or one far longer
+    than the route driven: both mean the odometry lost track, and nothing is written.
+
+    Args:
+        teach: the odometry path (map frame), one pose per accepted sweep.
+        route_length_m: length of the route the pilot followed, m.
+        max_length_ratio: :attr:`LidarTeachConfig.max_length_ratio`.
+
+    Raises:
+        SimulationError: what is wrong and where, from the readers' checks.
+    """
+    from virtr.teach.pathfile import PathCheckConfig, check_samples
+
+    lost = "LT&R teach: the LiDAR odometry lost track, nothing was written"
+    try:  # the limits read_teach_path applies to the file
+        check_samples(
+            "odometry path",
+            teach.stamps_ns,
+            teach.T_map_base,
+            range(len(teach.stamps_ns)),
+            PathCheckConfig(),
+            unit="sweep",
+        )
+    except DataError as e:
+        raise SimulationError(f"{lost} ({e})") from None
+    length_m = arc_length(teach.xy_m)
+    if length_m > max_length_ratio * route_length_m:
+        raise SimulationError(
+            f"{lost} (its path is {length_m:.0f} m long for a {route_length_m:.0f} m route, "
+            f"more than max_length_ratio = {max_length_ratio} times; the scene has too little "
+            "structure for the odometry)"
+        )
 
 
 def teach_route_lidar(
@@ -141,11 +187,12 @@ def teach_route_lidar(
             mapper.add(res.cloud.points_m, T_map_base)
     if not follower.done:
         raise SimulationError(f"LT&R teach: the pilot did not finish within {max_t:.0f} s")
-    cloud = mapper.points_map_m()
     teach = TeachPath(np.asarray(stamps, dtype=np.int64), np.stack(T_est))
+    _check_odometry_path(teach, follower.length_m, cfg.max_length_ratio)
+    cloud = mapper.points_map_m()
     true = np.stack(T_true)
     err = np.linalg.norm(teach.T_map_base[:, :2, 3] - true[:, :2, 3], axis=1)
-    length = float(np.linalg.norm(np.diff(teach.xy_m, axis=0), axis=1).sum())
+    length = arc_length(teach.xy_m)
     figures = {
         "length_m": length,
         "num_scans": len(stamps),
@@ -237,7 +284,7 @@ def teach_route_from_scans(
     stamps, T_odom, cloud_odom = map_from_scans(scans, odo, cfg.map_voxel_m)
     teach = TeachPath(stamps, T0 @ T_odom)
     cloud = cloud_odom @ T0[:3, :3].T + T0[:3, 3]
-    length = float(np.linalg.norm(np.diff(teach.xy_m, axis=0), axis=1).sum())
+    length = arc_length(teach.xy_m)
     figures: dict = {"length_m": length, "num_scans": len(scans), "map_points": len(cloud)}
     prov = {
         "created_by": "virtr.teach.teach_route_from_scans",
