@@ -26,8 +26,8 @@ import numpy as np
 
 from virtr.core import se3
 from virtr.core.config import config_to_dict
-from virtr.core.path import arc_length
 from virtr.core.errors import ConfigError, DataError, SimulationError
+from virtr.core.path import arc_length
 from virtr.core.types import TeachPath
 from virtr.graph.config import AssociationConfig
 from virtr.io.provenance import record as provenance_record
