@@ -209,9 +209,13 @@ def test_ctrl_c_cancels_and_writes_nothing(ray_local, tmp_path) -> None:
 
     sent: list[float] = []
 
+    # Ctrl-C raises KeyboardInterrupt even where the shell that started pytest ignored SIGINT
+    # (a background job: nohup, CI runners); without this the test would wait out the sleep
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     threading.Thread(target=interrupt_once_running, daemon=True).start()
     got = {}
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt), contextlib.ExitStack() as restore:
+        restore.callback(signal.signal, signal.SIGINT, previous)
         engine.run(
             [Job("slow", site, _sleepy, (600.0, str(started)))],
             lambda j, o: got.update({j.key: o}),
