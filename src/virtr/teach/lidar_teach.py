@@ -54,9 +54,9 @@ class LidarTeachConfig:
     """Voxel of the accumulated odometry map cloud, metres."""
     control_rate_hz: float = 20.0
     """Pilot command rate, Hz."""
-    max_refused_in_a_row: int = 10
+    max_refused_in_a_row: int = 4
     """Sweeps the odometry may refuse in a row (each is left out of the map) before the teach
-    is aborted (1 s at 10 Hz; the teach path's readers allow a 0.5 s gap, see
+    is aborted (0.5 s at 10 Hz: the teach path's readers refuse a longer gap, see
     :func:`_check_odometry_path`)."""
     max_length_ratio: float = 1.25
     """Longest odometry path, as a multiple of the route the pilot drove, before the teach is
