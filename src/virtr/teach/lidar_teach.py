@@ -88,7 +88,7 @@ class LidarTeachResult:
     files: dict
 
 
-def _check_odometry_path(teach: TeachPath, route_length_m: float, max_length_ratio: float) -> None:
+def _check_odometry_path(teach: TeachPath, route_length_m: float, max_length_ratio: float) -> float:
     """Refuse an odometry path that the teach path's readers would refuse, or one far longer
     than the route driven: both mean the odometry lost track, and nothing is written.
 
@@ -96,6 +96,9 @@ def _check_odometry_path(teach: TeachPath, route_length_m: float, max_length_rat
         teach: the odometry path (map frame), one pose per accepted sweep.
         route_length_m: length of the route the pilot followed, m.
         max_length_ratio: :attr:`LidarTeachConfig.max_length_ratio`.
+
+    Returns:
+        The odometry path's length, m.
 
     Raises:
         SimulationError: what is wrong and where, from the readers' checks.
@@ -121,6 +124,7 @@ def _check_odometry_path(teach: TeachPath, route_length_m: float, max_length_rat
             f"more than max_length_ratio = {max_length_ratio} times; the scene has too little "
             "structure for the odometry)"
         )
+    return length_m
 
 
 def teach_route_lidar(
@@ -188,11 +192,10 @@ def teach_route_lidar(
     if not follower.done:
         raise SimulationError(f"LT&R teach: the pilot did not finish within {max_t:.0f} s")
     teach = TeachPath(np.asarray(stamps, dtype=np.int64), np.stack(T_est))
-    _check_odometry_path(teach, follower.length_m, cfg.max_length_ratio)
+    length = _check_odometry_path(teach, follower.length_m, cfg.max_length_ratio)
     cloud = mapper.points_map_m()
     true = np.stack(T_true)
     err = np.linalg.norm(teach.T_map_base[:, :2, 3] - true[:, :2, 3], axis=1)
-    length = arc_length(teach.xy_m)
     figures = {
         "length_m": length,
         "num_scans": len(stamps),
