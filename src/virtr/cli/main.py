@@ -32,6 +32,7 @@ class _UsageError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with one subcommand per pipeline stage."""
     from virtr.cli import (
+        correct_cmd,
         demo_cmd,
         evaluate_cmd,
         experiment_cmd,
@@ -70,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     map_cmd.register(sub)
     forecast_cmd.register(sub)
     repeat_cmd.register(sub)
+    correct_cmd.register(sub)
     robot_cmd.register(sub)
     replay_cmd.register(sub)
     evaluate_cmd.register(sub)

@@ -129,8 +129,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="deformable localization: the map's expected local strain (0.01 = 1 %%) that "
         "starts its prior (default 0.03, then learnt along the route)",
     )
+    p.add_argument(
+        "--record-map",
+        action="store_true",
+        help="also save the scans' points in the odometry frame (0.2 m voxels) as the run's "
+        "metric_map.ply: the first pass that `virtr correct` fits the reconstruction to",
+    )
     p.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
     p.set_defaults(func=run_repeat_cmd)
+
+
+RECORD_MAP_VOXEL_M = 0.2
+"""Voxel of ``--record-map``'s metric map, metres (fine enough for a 0.1 m map's fit)."""
 
 
 def run_repeat_cmd(args: argparse.Namespace) -> int:
@@ -204,6 +214,7 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
             estimator=est,
             localization=args.localization,
             speed=replace_checked(base.speed, cruise_speed_mps=args.cruise),
+            record_map_voxel_m=RECORD_MAP_VOXEL_M if args.record_map else None,
         )
         res = run_repeat(site, args.route, cfg)
         s = res.summary

@@ -62,6 +62,8 @@ class EstimatorOutput:
         odometry_refusal: why the odometry did not use the scan, typed (None when it did).
         odometry_prior: the initial guess its registration was accepted from
             (:attr:`~virtr.localize.odometry.OdometryResult.prior`).
+        points_base_m: (M, 3) the scan's preprocessed (deskewed, thinned) points in
+            base_link at the scan's stamp, metres; None when the odometry refused it.
     """
 
     chain: ChainEstimate
@@ -75,6 +77,7 @@ class EstimatorOutput:
     total_s: float
     odometry_refusal: Refusal | None = None
     odometry_prior: str = ""
+    points_base_m: np.ndarray | None = None
 
 
 class RepeatEstimator:
@@ -144,4 +147,5 @@ class RepeatEstimator:
             total_s=time.perf_counter() - t0,
             odometry_refusal=odo.refusal,
             odometry_prior=odo.prior,
+            points_base_m=cloud.points_m if cloud is not None else None,
         )

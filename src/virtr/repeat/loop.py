@@ -40,6 +40,7 @@ from virtr.core.config import config_to_dict
 from virtr.core.errors import InputError, SimulationError
 from virtr.io.provenance import record as provenance_record
 from virtr.localize.deformation import band_coverage, strain_stretches
+from virtr.localize.odometry_map import OdometryMap
 from virtr.localize.pipeline import EstimatorConfig, RepeatEstimator
 from virtr.repeat.faults import NO_FAULTS, ScanFaults
 from virtr.repeat.map_trust import MODES, estimator_for_map
@@ -51,7 +52,7 @@ from virtr.repeat.record import (
     write_run,
 )
 from virtr.repeat.teachmap import TeachMap, open_teach_map
-from virtr.repeat.truthframe import teach_path_in_truth, teach_to_truth
+from virtr.repeat.truthframe import start_pose_in_truth, teach_path_in_truth, teach_to_truth
 from virtr.sensors.wheel_odometry import WheelOdometryConfig
 from virtr.sim.twin import PendingScan, TwinRobot
 from virtr.world.changes import RepeatDayConfig
@@ -97,6 +98,10 @@ class RepeatConfig:
     """The Warthog's wheel odometry, handed to the estimator as its motion prior (what the
     robot's base publishes; ``virtr repeat --wheel-odometry``); None: none, the LiDAR
     odometry predicts with constant velocity."""
+    record_map_voxel_m: float | None = None
+    """Record the scans' points in the odometry frame, thinned on a voxel grid of this size
+    (metres), as the run's ``metric_map.ply`` (``virtr repeat --record-map``: what
+    ``virtr correct`` fits the reconstruction to); None: record none."""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     """Odometry and localization (its chain deformable; ``localization`` sets it up per map)."""
     localization: str = "auto"
@@ -115,6 +120,10 @@ class RepeatConfig:
     def __post_init__(self) -> None:
         if not self.control_rate_hz > 0:
             raise InputError(f"control_rate_hz must be > 0, got {self.control_rate_hz}")
+        if self.record_map_voxel_m is not None and not 0.01 <= self.record_map_voxel_m <= 2.0:
+            raise InputError(
+                f"record_map_voxel_m must be in [0.01, 2] m or None, got {self.record_map_voxel_m}"
+            )
         if not 0.0 <= self.compute_latency_s <= 1.0:
             raise InputError(f"compute_latency_s must be in [0, 1] s, got {self.compute_latency_s}")
         if self.localization not in MODES:
@@ -224,9 +233,9 @@ def run_repeat(
         )
         stack.callback(robot.close)
         fx, fy, fyaw = cfg.start_offset_m
-        T_start = truth.start_pose(V.T_map_vertex[0]) @ se3.pose_from_xyz_yaw(
-            fx, fy, 0.0, np.radians(fyaw)
-        )
+        T_start = start_pose_in_truth(
+            site, route, V.T_map_vertex[0], tmap.source
+        ) @ se3.pose_from_xyz_yaw(fx, fy, 0.0, np.radians(fyaw))
         robot.reset(T_start[0, 3], T_start[1, 3], float(se3.yaw_of(T_start)))
         est_cfg, mode, mode_reason = estimator_for_map(
             cfg.estimator, site, tmap.source, tmap.metadata, cfg.localization
@@ -248,6 +257,7 @@ def run_repeat(
         dt = 1.0 / cfg.control_rate_hz
         max_lag_s = cfg.max_scan_gap_s + cfg.compute_latency_s
         log = RunLog()
+        mapper = None if cfg.record_map_voxel_m is None else OdometryMap(cfg.record_map_voxel_m)
         v = w = 0.0
         lat_err, solver_ok, t_scan = 0.0, True, 0.0
         # delivered scans the robot has not used yet: (time due, time delivered, scan)
@@ -267,6 +277,8 @@ def run_repeat(
                 t_scan = delivered_s
                 out = estimator.process(scan)
                 est = out.chain
+                if mapper is not None and out.points_base_m is not None:
+                    mapper.add(out.points_base_m, out.T_odom_base)
                 if not est.accepted:
                     why = est.reason if out.odometry_ok else f"odometry: {out.odometry_reason}"
                     rejected[re.sub(r"[-+]?\d[\d.e+-]*", "#", why)[:120]] += 1
@@ -286,6 +298,7 @@ def run_repeat(
                     trunk_id=est.trunk_id,
                     T_vertex_base_est=est.T_trunk_base,
                     T_map_base_est=est.T_map_base,
+                    T_odom_base_est=out.T_odom_base,
                     status=STATE_CODES[est.state],
                     accepted=est.accepted,
                     matched_ratio=est.matched_ratio,
@@ -344,7 +357,13 @@ def run_repeat(
             **_figures(arrays, truth_xy, wall),
         }
         run_dir = write_run(
-            site, route, run_id, log, config_to_dict(replace(cfg, estimator=est_cfg)), summary
+            site,
+            route,
+            run_id,
+            log,
+            config_to_dict(replace(cfg, estimator=est_cfg)),
+            summary,
+            metric_map_odom_m=None if mapper is None else mapper.points_map_m(),
         )
         if cfg.append_to_graph:
             submap_of = {

@@ -162,9 +162,14 @@ def estimator_for_map(
         estimator: the run's estimator options (its chain deformable).
         site_dir: the site (its reconstruction's declared error model picks ``auto``'s mode).
         map_source: ``recon`` or ``lidar`` (:attr:`virtr.repeat.teachmap.TeachMap.source`).
-        metadata: the teach map's metadata (``scan_range_m``).
+        metadata: the teach map's metadata (``scan_range_m``; ``map_error_sigma_m``, the map
+            error a map declares that no scan sees, a floor under the chain's own).
         requested: one of :data:`MODES`.
     """
     mode, reason = resolve_mode(site_dir, map_source, requested)
-    est = replace(estimator, chain=chain_for_mode(estimator.chain, mode))
+    chain = chain_for_mode(estimator.chain, mode)
+    declared = metadata.get("map_error_sigma_m")
+    if isinstance(declared, (int, float)) and declared > chain.map_error_sigma_m:
+        chain = replace(chain, map_error_sigma_m=float(declared))
+    est = replace(estimator, chain=chain)
     return scan_range_for_map(est, metadata), mode, reason

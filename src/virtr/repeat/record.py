@@ -5,6 +5,9 @@ The run folder ``SITE/runs/<route>/<run-id>/`` holds
 - ``log.npz``: per scan, the fields of :data:`LOG_FIELDS` (estimates in the teach map's frame,
   truth in the world's frame; truth is absent when replaying real scans),
 - ``config.json``: the repeat's whole configuration, ``summary.json``: its figures,
+- ``metric_map.ply`` (only when the repeat recorded one, ``virtr repeat --record-map``): the
+  scans' points in the odometry frame (``T_odom_base_est``), voxel-thinned: a metric map of
+  the route as the robot saw it (what :mod:`virtr.correct` fits the reconstruction to),
 
 written into a temporary folder that is renamed into place when complete.
 """
@@ -35,6 +38,7 @@ LOG_FIELDS = {
     "trunk_id": "(K,) int64 trunk teach vertex id",
     "T_vertex_base_est": "(K, 4, 4) estimated robot pose in the trunk vertex frame",
     "T_map_base_est": "(K, 4, 4) estimated robot pose in the teach map frame",
+    "T_odom_base_est": "(K, 4, 4) the LiDAR odometry's robot pose in its own frame",
     "status": "(K,) int8 localization state (STATE_CODES)",
     "accepted": "(K,) bool this scan's localization was accepted",
     "matched_ratio": "(K,) float32 share of scan points matched to the submap (nan: none)",
@@ -49,6 +53,9 @@ LOG_FIELDS = {
     "strain_map": "(K, 5) float32 estimated map strain (exx, eyy, exy, ezx, ezy), map frame",
     "T_world_base_true": "(K, 4, 4) true robot pose in the twin's world (twin only)",
 }
+
+METRIC_MAP = "metric_map.ply"
+"""A run's recorded metric map (odometry frame), when it recorded one."""
 
 _RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
@@ -151,8 +158,14 @@ def write_run(
     log: RunLog,
     config: dict[str, Any],
     summary: dict[str, Any],
+    metric_map_odom_m: np.ndarray | None = None,
 ) -> Path:
-    """Write the run folder atomically; returns its path."""
+    """Write the run folder atomically; returns its path.
+
+    Args:
+        metric_map_odom_m: (P, 3) recorded map points in the odometry frame, metres, written
+            as :data:`METRIC_MAP` (None: none recorded).
+    """
     if not _RUN_ID.match(run_id):
         raise InputError(f"invalid run id {run_id!r}: letters, digits, '_', '.', '-'")
     out = runs_dir(site_dir, route) / run_id
@@ -164,6 +177,10 @@ def write_run(
             np.savez_compressed(f, **arrays)
         write_json(tmp / "config.json", config)
         write_json(tmp / "summary.json", {"route": route, "run_id": run_id, **summary})
+        if metric_map_odom_m is not None:
+            from virtr.io.ply import write_cloud_ply
+
+            write_cloud_ply(tmp / METRIC_MAP, np.asarray(metric_map_odom_m, dtype=np.float32))
     return out
 
 

@@ -29,6 +29,7 @@ def append_row(log: RunLog, stamp_ns: int, out: Any, cmd: Any, sent: tuple[float
         trunk_id=est.trunk_id,
         T_vertex_base_est=est.T_trunk_base,
         T_map_base_est=est.T_map_base,
+        T_odom_base_est=out.T_odom_base,
         status=STATE_CODES[est.state],
         accepted=est.accepted,
         matched_ratio=est.matched_ratio,
