@@ -5,10 +5,12 @@ world``, ``virtr reconstruct --backend model`` with that error model, ``virtr te
 map``), then runs one closed-loop repeat of the whole default route per localization mode
 (``virtr repeat --localization rigid`` = the paper's; ``deformable`` = the map's strain estimated
 with the pose; ``metric`` = rigid registration fused with the odometry; ``auto`` = virtr's
-default, which picks metric or deformable from the map's declared error model) and
-prints per run: completed or why not, true (measured) lateral RMSE and max, the T&R-estimated
-RMSE, the share of the route where the true error lay inside the robot's own 95 % band, the
-estimated map scale range, and the estimator's per-scan median time.
+default, which picks metric or deformable from the map's declared error model; ``corrected`` =
+a first ``auto`` pass with ``--record-map``, ``virtr correct`` from it, then a repeat of the
+corrected route with the next seed: the map-correcting experience) and prints per run:
+completed or why not, true (measured) lateral RMSE and max, the T&R-estimated RMSE, the share
+of the route where the true error lay inside the robot's own 95 % band, the estimated map scale
+range, and the estimator's per-scan median time.
 
 Error models (``--models``):
 
@@ -75,6 +77,13 @@ def build_site(site: Path, preset: str, model: str) -> None:
     virtr("map", "--site", str(site), "--route", "default")
 
 
+def repeat(site: Path, route: str, *options: str) -> tuple[str, dict]:
+    """One ``virtr repeat`` of the route: its run id and summary."""
+    txt = virtr("repeat", "--site", str(site), "--route", route, "--no-graph", *options)
+    run_id = re.findall(r"^(\S+): (?:completed|NOT completed)", txt, re.M)[-1]
+    return run_id, json.loads((site / "runs" / route / run_id / "summary.json").read_text())
+
+
 def report(preset: str, model: str, mode: str, s: dict) -> str:
     state = "completed" if s["completed"] else f"STOPPED ({s['stop_reason']})"
     band = s.get("lateral_band95_coverage")
@@ -99,7 +108,7 @@ def main() -> None:
         "--modes",
         nargs="+",
         default=["rigid", "auto"],
-        choices=["rigid", "metric", "deformable", "auto"],
+        choices=["rigid", "metric", "deformable", "auto", "corrected"],
     )
     ap.add_argument("--map-sigma", type=float, default=None, help="virtr repeat --map-sigma")
     ap.add_argument("--out", type=Path, default=None, help="keep the sites here")
@@ -114,12 +123,20 @@ def main() -> None:
             print(f"site {site}: built in {time.perf_counter() - t0:.0f} s", flush=True)
             for mode in args.modes:
                 extra = [] if args.map_sigma is None else ["--map-sigma", str(args.map_sigma)]
-                txt = virtr(
-                    "repeat", "--site", str(site), "--route", "default", "--no-graph",
-                    "--localization", mode, *extra,
-                )  # fmt: skip
-                run_id = re.findall(r"^(\S+): (?:completed|NOT completed)", txt, re.M)[-1]
-                s = json.loads((site / "runs" / "default" / run_id / "summary.json").read_text())
+                if mode == "corrected":  # a first pass, the correction, a repeat of it
+                    run_id, s = repeat(site, "default", "--localization", "auto", "--record-map")
+                    lines.append(report(preset, model, "1st pass", s))
+                    print(lines[-1], flush=True)
+                    if not s["completed"]:
+                        continue
+                    txt = virtr(
+                        "correct", "--site", str(site), "--route", "default", "--run", run_id,
+                        "--overwrite",
+                    )  # fmt: skip
+                    print(txt.splitlines()[0], flush=True)
+                    _, s = repeat(site, "default-corrected", "--seed", "1", *extra)
+                else:
+                    _, s = repeat(site, "default", "--localization", mode, *extra)
                 lines.append(report(preset, model, mode, s))
                 print(lines[-1], flush=True)
     print("\nsummary (one closed-loop repeat each, full default route, repeat day):")

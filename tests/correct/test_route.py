@@ -1,0 +1,124 @@
+"""virtr correct end to end in the twin: a bent drone map, a first pass, the corrected route."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from virtr.cli.main import main
+from virtr.core import path as P
+from virtr.core.errors import DataError, InputError
+from virtr.correct.route import CorrectionConfig, correct_route, load_correction
+from virtr.graph.store import GraphStore
+from virtr.reconstruct.model_backend import ModelBackendConfig, run_model_backend
+from virtr.repeat.loop import RepeatConfig, run_repeat
+from virtr.teach.pathfile import read_teach_path
+from virtr.teach.pilot import teach_route
+from virtr.teach.route_map import build_route_map
+from virtr.world import WorldConfig, build_world, save_world
+
+LIDAR = "os1-64-512"  # a lighter scan keeps the test quick
+ROUTE_M = 45.0
+
+
+@pytest.fixture(scope="module")
+def first_pass(tmp_path_factory) -> tuple[Path, str]:
+    """A parking site whose reconstruction is bent (0.3 m drift, 1 % scale), a virtual teach
+    of the first 45 m of its route, and one deformable repeat that recorded its metric map."""
+    site = tmp_path_factory.mktemp("correct") / "site"
+    cfg = WorldConfig(ground_spacing_m=2.0, heightfield_resolution_m=0.25, facade_cell_m=2.0)
+    world = build_world("parking", 0, cfg)
+    save_world(world, site)
+    bent = ModelBackendConfig(
+        point_spacing_m=0.2, noise_sigma_m=0.03, drift_amplitude_m=0.3, scale_error=0.01
+    )
+    run_model_backend(site, bent, seed=3)
+    dense = P.resample(world.default_route_xy_m, 0.5)
+    wp = dense[P.cumulative_arc_length(dense) <= ROUTE_M]
+    teach_route(site, "r", wp, force=True)
+    build_route_map(site, "r")
+    res = run_repeat(site, "r", RepeatConfig(lidar_preset=LIDAR, seed=1, record_map_voxel_m=0.2))
+    assert res.completed, res.summary["stop_reason"]
+    return site, res.run_id
+
+
+def _lateral_in_world(site: Path, name: str, path_file: Path) -> np.ndarray:
+    """(N,) signed lateral distance (m) of a path in the corrected route's metric frame, taken
+    into the world through the first pass's truth, from where the taught route truly lies."""
+    c = json.loads((site / "routes" / name / "correction.json").read_text())
+    run = site / "runs" / c["corrected_from"]["route"] / c["corrected_from"]["run"]
+    with np.load(run / "log.npz") as z:
+        T_world_odom = z["T_world_base_true"][0] @ np.linalg.inv(z["T_odom_base_est"][0])
+    T = T_world_odom @ np.linalg.inv(np.array(c["T_map_odom"]))
+    e = read_teach_path(path_file).T_map_base[:, :3, 3]
+    true = read_teach_path(site / "truth" / "routes" / name / "teach_path_true.csv")
+    return P.signed_lateral_distance(true.xy_m, (e @ T[:3, :3].T + T[:3, 3])[:, :2])
+
+
+def test_the_corrected_route_lies_where_the_taught_path_truly_is(first_pass, capsys) -> None:
+    site, run_id = first_pass
+    assert (site / "runs" / "r" / run_id / "metric_map.ply").is_file()
+    argv = ["correct", "--site", str(site), "--route", "r", "--run", run_id, "--name", "rc"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "corrected route 'rc'" in out and "scale" in out
+    lateral = _lateral_in_world(site, "rc", site / "routes" / "rc" / "teach_path.csv")
+    # the taught path read as metric, only rigidly aligned: where the bent map alone puts it
+    uncorrected = _lateral_in_world(site, "rc", site / "routes" / "r" / "teach_path.csv")
+    print(np.sqrt(np.mean(lateral**2)), np.abs(lateral).max(), np.sqrt(np.mean(uncorrected**2)))
+    assert np.sqrt(np.mean(lateral**2)) < 0.06
+    assert np.abs(lateral).max() < 0.15
+    assert np.sqrt(np.mean(lateral**2)) < 0.5 * np.sqrt(np.mean(uncorrected**2))
+    c = load_correction(site / "routes" / "rc")
+    moved = c["path_moved_m"]
+    assert 0.05 < moved["median"] < 1.0  # the bend is 0.3 m and the scale 1 % about the centre
+    assert c["distortion"] and all(abs(d["scale_minus_1"]) < 0.05 for d in c["distortion"])
+    with GraphStore.open(site / "routes" / "rc" / "graph.sqlite") as g:
+        assert g.metadata["map_source"] == "lidar"
+        assert g.metadata["corrected_from"] == {"route": "r", "run": run_id}
+        assert g.metadata["map_error_sigma_m"] == pytest.approx(0.10)
+    summary = json.loads((site / "routes" / "rc" / "summary.json").read_text())
+    assert summary["command"] == "correct"
+
+
+def test_a_repeat_of_the_corrected_route_starts_on_and_follows_it(first_pass) -> None:
+    site, run_id = first_pass
+    if not (site / "routes" / "rc").is_dir():
+        correct_route(site, "r", run_id, "rc")
+    res = run_repeat(site, "rc", RepeatConfig(lidar_preset=LIDAR, seed=2))
+    s = res.summary
+    print(s["true_lateral_rmse_m"], s["true_lateral_max_m"], s["lateral_band95_coverage"])
+    assert res.completed, s["stop_reason"]
+    assert s["localization"]["mode"] == "metric"
+    first = json.loads((site / "runs" / "r" / run_id / "summary.json").read_text())
+    assert s["true_lateral_rmse_m"] < 0.08
+    assert s["true_lateral_max_m"] < 0.20
+    assert s["true_lateral_rmse_m"] < first["true_lateral_rmse_m"] + 0.01
+    assert s["lateral_band95_coverage"] >= 0.9  # the corrected map declares its 10 cm
+
+
+def test_bad_inputs_are_refused_and_nothing_is_half_written(first_pass) -> None:
+    site, run_id = first_pass
+    with pytest.raises(InputError, match="other than 'r'"):
+        correct_route(site, "r", run_id, "r")
+    with pytest.raises(DataError, match="holds no repeat run"):
+        correct_route(site, "r", "repeat-999", "rx")
+    plain = run_repeat(site, "r", RepeatConfig(lidar_preset=LIDAR, seed=4, max_duration_s=3.0))
+    with pytest.raises(DataError, match="recorded no metric map.*--record-map"):
+        correct_route(site, "r", plain.run_id, "rx")
+    assert not (site / "routes" / "rx").exists()
+    if not (site / "routes" / "rc").is_dir():
+        correct_route(site, "r", run_id, "rc")
+    with pytest.raises(InputError, match="--overwrite"):
+        correct_route(site, "r", run_id, "rc")
+    with pytest.raises(DataError, match="taught by LiDAR"):
+        correct_route(site, "rc", run_id, "rcc")
+    with pytest.raises(Exception, match="map_error_sigma_m"):
+        CorrectionConfig(map_error_sigma_m=-1.0)
+    before = (site / "routes" / "rc" / "teach_path.csv").read_bytes()
+    res = correct_route(site, "r", run_id, "rc", overwrite=True)  # the same again: replaced
+    assert res.files["teach_path"].read_bytes() == before
+    assert any((site / "backups").rglob("teach_path.csv"))  # the old one kept
