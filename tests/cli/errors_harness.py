@@ -226,6 +226,7 @@ def _fake_run(site: Path) -> None:
             trunk_id=int(s[k] / 0.3),
             T_vertex_base_est=np.eye(4),
             T_map_base_est=T[k],
+            T_odom_base_est=T[k],
             status=0,
             accepted=True,
             matched_ratio=0.8,

@@ -12,6 +12,7 @@ from virtr.cli.main import main
 from virtr.core import path as P
 from virtr.core.errors import DataError, InputError
 from virtr.correct.route import CorrectionConfig, correct_route, load_correction
+from virtr.evaluate.runs import evaluate_route
 from virtr.graph.store import GraphStore
 from virtr.reconstruct.model_backend import ModelBackendConfig, run_model_backend
 from virtr.repeat.loop import RepeatConfig, run_repeat
@@ -68,7 +69,6 @@ def test_the_corrected_route_lies_where_the_taught_path_truly_is(first_pass, cap
     lateral = _lateral_in_world(site, "rc", site / "routes" / "rc" / "teach_path.csv")
     # the taught path read as metric, only rigidly aligned: where the bent map alone puts it
     uncorrected = _lateral_in_world(site, "rc", site / "routes" / "r" / "teach_path.csv")
-    print(np.sqrt(np.mean(lateral**2)), np.abs(lateral).max(), np.sqrt(np.mean(uncorrected**2)))
     assert np.sqrt(np.mean(lateral**2)) < 0.06
     assert np.abs(lateral).max() < 0.15
     assert np.sqrt(np.mean(lateral**2)) < 0.5 * np.sqrt(np.mean(uncorrected**2))
@@ -90,7 +90,6 @@ def test_a_repeat_of_the_corrected_route_starts_on_and_follows_it(first_pass) ->
         correct_route(site, "r", run_id, "rc")
     res = run_repeat(site, "rc", RepeatConfig(lidar_preset=LIDAR, seed=2))
     s = res.summary
-    print(s["true_lateral_rmse_m"], s["true_lateral_max_m"], s["lateral_band95_coverage"])
     assert res.completed, s["stop_reason"]
     assert s["localization"]["mode"] == "metric"
     first = json.loads((site / "runs" / "r" / run_id / "summary.json").read_text())
@@ -98,6 +97,7 @@ def test_a_repeat_of_the_corrected_route_starts_on_and_follows_it(first_pass) ->
     assert s["true_lateral_max_m"] < 0.20
     assert s["true_lateral_rmse_m"] < first["true_lateral_rmse_m"] + 0.01
     assert s["lateral_band95_coverage"] >= 0.9  # the corrected map declares its 10 cm
+    assert evaluate_route(site, "rc").modality == "VirT&R corrected"
 
 
 def test_bad_inputs_are_refused_and_nothing_is_half_written(first_pass) -> None:

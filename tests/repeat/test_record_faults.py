@@ -29,6 +29,7 @@ def _row(k: int, x: float, accepted: bool = True) -> dict:
         trunk_id=int(x / 0.3),
         T_vertex_base_est=np.eye(4),
         T_map_base_est=T,
+        T_odom_base_est=T,
         status=0,
         accepted=accepted,
         matched_ratio=0.8,

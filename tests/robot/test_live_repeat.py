@@ -84,7 +84,7 @@ def test_live_repeat_over_dds_completes_and_writes_a_run(site, domain_id, tmp_pa
     twin = _serve(site, domain_id, "--lockstep")
     bag = tmp_path / "live"
     try:
-        cfg = _config(domain_id, record_bag=str(bag))
+        cfg = _config(domain_id, record_bag=str(bag), record_map_voxel_m=0.2)
         res = run_robot_repeat(site, "short", cfg, run_id="dds-e2e")
     finally:
         out, _ = twin.communicate(timeout=60)
@@ -100,6 +100,15 @@ def test_live_repeat_over_dds_completes_and_writes_a_run(site, domain_id, tmp_pa
     with np.load(res.run_dir / "log.npz") as z:
         assert z["T_world_base_true"].shape == (s["num_scans"], 4, 4)
         assert np.all(np.diff(z["stamp_ns"]) > 0)  # the clouds' stamps, in order
+        T_odom = z["T_odom_base_est"]
+    # the first pass `virtr correct` needs: the scans in the odometry frame, which the
+    # odometry's own poses carry along the route
+    from virtr.io.ply import read_cloud_ply
+
+    metric, _, _ = read_cloud_ply(res.run_dir / "metric_map.ply")
+    assert len(metric) > 10_000
+    travelled = np.linalg.norm(T_odom[-1, :2, 3] - T_odom[0, :2, 3])
+    assert travelled > 0.7 * ROUTE_M
     saved = json.loads((res.run_dir / "summary.json").read_text())
     assert saved["source"] == "dds" and saved["completed"]
     from virtr.graph.store import GraphStore

@@ -38,6 +38,8 @@ from virtr.evaluate.lateral import (
 from virtr.evaluate.markers import MarkerErrorResult, marker_error
 
 MODALITY = {"recon": "VirT&R", "lidar": "LT&R"}
+CORRECTED_MODALITY = "VirT&R corrected"
+"""A route re-taught by ``virtr correct`` from a VirT&R repeat (its map is a pass's LiDAR)."""
 
 
 @dataclass(frozen=True)
@@ -199,7 +201,8 @@ def evaluate_route(
     from virtr.teach.ruler import virtual_ruler
 
     site = Path(site_dir)
-    T_teach, source, _meta = _teach_path(site, route)
+    T_teach, source, meta = _teach_path(site, route)
+    corrected = "corrected_from" in meta.get("provenance", {})
     runs_root = site / "runs" / route
     dirs = (
         sorted(p for p in runs_root.iterdir() if p.is_dir() and not p.name.startswith("."))
@@ -284,5 +287,14 @@ def evaluate_route(
     }
     length = float(np.linalg.norm(np.diff(T_teach[:, :2, 3], axis=0), axis=1).sum())
     return RouteEvaluation(
-        route, MODALITY.get(source, source), label, length, runs, est, meas, mk, tuple(devs), health
+        route,
+        CORRECTED_MODALITY if corrected else MODALITY.get(source, source),
+        label,
+        length,
+        runs,
+        est,
+        meas,
+        mk,
+        tuple(devs),
+        health,
     )

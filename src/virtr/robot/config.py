@@ -129,6 +129,10 @@ class RobotRepeatConfig:
     record_bag: str | None = None
     """Record what the node received and sent into this ROS 2 bag folder (MCAP; must not
     exist), or None."""
+    record_map_voxel_m: float | None = None
+    """Save the scans' points in the odometry frame on a voxel grid of this size (metres) as
+    the run's ``metric_map.ply``, the first pass ``virtr correct`` fits (as ``virtr repeat
+    --record-map``); None: none."""
     aligned_scan_every: int = 8
     """Publish every Nth point of the aligned scan (0: do not publish it)."""
     localization: str = "auto"
@@ -153,6 +157,10 @@ class RobotRepeatConfig:
         for f in ("control_rate_hz", "max_scan_gap_s", "max_cloud_age_s", "clock_hold_s"):
             if not getattr(self, f) > 0:
                 raise ConfigError(f"RobotRepeatConfig.{f} must be > 0, got {getattr(self, f)}")
+        if self.record_map_voxel_m is not None and not 0.01 <= self.record_map_voxel_m <= 2.0:
+            raise ConfigError(
+                f"record_map_voxel_m must be in [0.01, 2] m or None, got {self.record_map_voxel_m}"
+            )
         if self.clock_stop_s < self.clock_hold_s:
             raise ConfigError("RobotRepeatConfig.clock_stop_s must be >= clock_hold_s")
         if not 0.0 <= self.actuation_delay_s <= 1.0:

@@ -87,8 +87,10 @@ def save_live_run(
     wall_s: float,
     append_to_graph: bool,
     spacing_m: float,
+    metric_map_odom_m: np.ndarray | None = None,
 ) -> tuple[Path, dict[str, Any]]:
-    """Write the run folder (truth only if every row has it) and append the repeat vertices."""
+    """Write the run folder (truth only if every row has it, the recorded metric map if any)
+    and append the repeat vertices."""
     if truth_rows and all(T is not None for T in truth_rows):
         log.rows["T_world_base_true"] = list(truth_rows)
     else:
@@ -100,7 +102,7 @@ def save_live_run(
     if "T_world_base_true" in arrays:
         truth_xy = teach_path_in_truth(site, route, V.T_map_vertex, tmap.source)
     summary.update(_figures(arrays, truth_xy, wall_s))
-    run_dir = write_run(site, route, run_id, log, config, summary)
+    run_dir = write_run(site, route, run_id, log, config, summary, metric_map_odom_m)
     if append_to_graph:
         submap_of = {
             int(i): (int(s), T)

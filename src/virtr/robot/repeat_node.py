@@ -42,6 +42,7 @@ from virtr.io.ros2dds import qos
 from virtr.io.ros2dds.clouds import pointcloud2_to_scan
 from virtr.io.ros2dds.codec import decode
 from virtr.io.ros2dds.names import resolve_topic
+from virtr.localize.odometry_map import OdometryMap
 from virtr.localize.pipeline import RepeatEstimator
 from virtr.repeat.map_trust import estimator_for_map
 from virtr.repeat.record import RunLog, reserve_run_id
@@ -181,6 +182,7 @@ def run_robot_repeat(  # noqa: C901, PLR0915 (one recipe, read top to bottom)
         length = float(V.arc_length_m[-1])
         max_t = cfg.max_duration_s or (length / 0.4 + 60.0)
         log, truth_stamps = RunLog(), []
+        mapper = None if cfg.record_map_voxel_m is None else OdometryMap(cfg.record_map_voxel_m)
         rejected: Counter[str] = Counter()
         gaps: list[list[float]] = []
         latency_s: list[float] = []
@@ -266,6 +268,8 @@ def run_robot_repeat(  # noqa: C901, PLR0915 (one recipe, read top to bottom)
                     estimator.add_wheel_odometry(stamp, T_wodom)
                 out = estimator.process(scan)
                 est = out.chain
+                if mapper is not None and out.points_base_m is not None:
+                    mapper.add(out.points_base_m, out.T_odom_base)
                 if not est.accepted:
                     last_reason = (
                         est.reason if out.odometry_ok else f"odometry: {out.odometry_reason}"
@@ -389,5 +393,6 @@ def run_robot_repeat(  # noqa: C901, PLR0915 (one recipe, read top to bottom)
             wall,
             cfg.append_to_graph,
             cfg.repeat_vertex_spacing_m,
+            metric_map_odom_m=None if mapper is None else mapper.points_map_m(),
         )
         return RobotRepeatResult(run_dir, run_id, completed, stop_reason, summary)
