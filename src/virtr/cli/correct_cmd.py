@@ -40,10 +40,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--strain-sigma",
-        type=bounded_float(0.0, 0.2, "", lo_open=True),
+        type=bounded_float(0.0, 0.2, ""),
         default=FieldFitConfig().strain_sigma,
         help="expected local strain of the map beyond one affine map of the whole route "
-        "(0.005 = 0.5 %%)",
+        "(0.005 = 0.5 %%; 0: no strain prior, only the bend's: for a metric map that sees "
+        "structure all along, a map known to bend sharply)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing route NAME")
     p.set_defaults(func=run_correct_cmd)
@@ -59,7 +60,9 @@ def run_correct_cmd(args: argparse.Namespace) -> int:
     base = CorrectionConfig()
     cfg = replace_checked(
         base,
-        fit=replace_checked(base.fit, spacing_m=args.spacing, strain_sigma=args.strain_sigma),
+        fit=replace_checked(
+            base.fit, spacing_m=args.spacing, strain_sigma=args.strain_sigma or None
+        ),
     )
     res = correct_route(site, args.route, args.run, args.name, cfg, overwrite=args.overwrite)
     f = res.figures
