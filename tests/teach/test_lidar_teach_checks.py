@@ -52,3 +52,38 @@ def test_a_path_much_longer_than_the_route_is_refused() -> None:
 def test_the_length_ratio_must_be_at_least_one() -> None:
     with pytest.raises(ConfigError, match="max_length_ratio must be >= 1"):
         LidarTeachConfig(max_length_ratio=0.8)
+
+
+def test_the_teach_stops_at_the_sweep_that_lost_track(tmp_path, monkeypatch) -> None:
+    """An odometry that jumps mid-route stops the drive there, and nothing is written."""
+    import dataclasses
+
+    from virtr.core import path as P
+    from virtr.localize.odometry import LidarOdometry
+    from virtr.teach.lidar_teach import teach_route_lidar
+    from virtr.world import WorldConfig, build_world, save_world
+
+    site = tmp_path / "site"
+    cfg = WorldConfig(ground_spacing_m=2.0, heightfield_resolution_m=0.5, facade_cell_m=2.0)
+    world = build_world("parking", 0, cfg)
+    save_world(world, site)
+    dense = P.resample(world.default_route_xy_m, 0.5)
+    wp = dense[P.cumulative_arc_length(dense) <= 30.0]
+    calls = []
+    real = LidarOdometry.register_scan
+
+    def sliding(self, *args, **kwargs):
+        res = real(self, *args, **kwargs)
+        calls.append(1)
+        if len(calls) < 40 or not res.ok:
+            return res
+        T = res.T_odom_base.copy()
+        T[1, 3] += 0.6  # from sweep 40 on, 0.6 m sideways: what a sliding odometry reports
+        return dataclasses.replace(res, T_odom_base=T)
+
+    monkeypatch.setattr(LidarOdometry, "register_scan", sliding)
+    with pytest.raises(SimulationError, match=r"lost track, nothing was written.*jump of 0\.6"):
+        teach_route_lidar(site, "r", wp, LidarTeachConfig(lidar_preset="os1-64-512"))
+    assert len(calls) == 40  # it stopped at once, not after the 30 m (~300 sweeps)
+    assert not (site / "routes" / "r" / "teach_path.csv").exists()
+    assert not (site / "truth" / "routes" / "r").exists()

@@ -88,6 +88,51 @@ class LidarTeachResult:
     files: dict
 
 
+LOST = "LT&R teach: the LiDAR odometry lost track, nothing was written"
+
+
+def _check_odometry_samples(stamps_ns: np.ndarray, T_map_base: np.ndarray, first: int) -> None:
+    """Refuse odometry poses the teach path's readers would refuse (a jump faster than the
+    robot, a hole): the odometry lost track.
+
+    Args:
+        stamps_ns: (K,) stamps of consecutive accepted sweeps, ns.
+        T_map_base: (K, 4, 4) their odometry poses (map frame).
+        first: the sweep number of the first of them (for the message).
+
+    Raises:
+        SimulationError: what is wrong and where, from the readers' checks.
+    """
+    from virtr.teach.pathfile import PathCheckConfig, check_samples
+
+    try:  # the limits read_teach_path applies to the file
+        check_samples(
+            "odometry path",
+            np.asarray(stamps_ns, dtype=np.int64),
+            np.asarray(T_map_base),
+            range(first, first + len(stamps_ns)),
+            PathCheckConfig(),
+            unit="sweep",
+        )
+    except DataError as e:
+        raise SimulationError(f"{LOST} ({e})") from None
+
+
+def _check_odometry_length(length_m: float, route_length_m: float, max_length_ratio: float) -> None:
+    """Refuse an odometry path far longer than the route driven (an odometry that slides on a
+    featureless field adds length).
+
+    Raises:
+        SimulationError: the lengths and the limit.
+    """
+    if length_m > max_length_ratio * route_length_m:
+        raise SimulationError(
+            f"{LOST} (its path is {length_m:.0f} m long for a {route_length_m:.0f} m route, "
+            f"more than max_length_ratio = {max_length_ratio} times; the scene has too little "
+            "structure for the odometry)"
+        )
+
+
 def _check_odometry_path(teach: TeachPath, route_length_m: float, max_length_ratio: float) -> float:
     """Refuse an odometry path that the teach path's readers would refuse, or one far longer
     than the route driven: both mean the odometry lost track, and nothing is written.
@@ -103,27 +148,9 @@ def _check_odometry_path(teach: TeachPath, route_length_m: float, max_length_rat
     Raises:
         SimulationError: what is wrong and where, from the readers' checks.
     """
-    from virtr.teach.pathfile import PathCheckConfig, check_samples
-
-    lost = "LT&R teach: the LiDAR odometry lost track, nothing was written"
-    try:  # the limits read_teach_path applies to the file
-        check_samples(
-            "odometry path",
-            teach.stamps_ns,
-            teach.T_map_base,
-            range(len(teach.stamps_ns)),
-            PathCheckConfig(),
-            unit="sweep",
-        )
-    except DataError as e:
-        raise SimulationError(f"{lost} ({e})") from None
+    _check_odometry_samples(teach.stamps_ns, teach.T_map_base, 0)
     length_m = arc_length(teach.xy_m)
-    if length_m > max_length_ratio * route_length_m:
-        raise SimulationError(
-            f"{lost} (its path is {length_m:.0f} m long for a {route_length_m:.0f} m route, "
-            f"more than max_length_ratio = {max_length_ratio} times; the scene has too little "
-            "structure for the odometry)"
-        )
+    _check_odometry_length(length_m, route_length_m, max_length_ratio)
     return length_m
 
 
@@ -166,7 +193,7 @@ def teach_route_lidar(
     follower = PurePursuit(planned, fcfg)
     dt = 1.0 / cfg.control_rate_hz
     max_t = pc.max_duration_s or (follower.length_m / 0.3 + 60.0)
-    stamps, T_est, T_true, failures, in_a_row = [], [], [], 0, 0
+    stamps, T_est, T_true, failures, in_a_row, driven_m = [], [], [], 0, 0, 0.0
     mapper = OdometryMap(cfg.map_voxel_m)
     wall0 = time.perf_counter()
     while robot.time_s < max_t and not follower.done:
@@ -185,6 +212,14 @@ def teach_route_lidar(
                 continue
             in_a_row = 0
             T_map_base = T_map_odom @ res.T_odom_base
+            if T_est:  # lost track now: stop here rather than drive the rest of the route
+                _check_odometry_samples(
+                    np.array([stamps[-1], scan.stamp_ns]),
+                    np.stack([T_est[-1], T_map_base]),
+                    len(stamps) - 1,
+                )
+                driven_m += float(np.linalg.norm(T_map_base[:2, 3] - T_est[-1][:2, 3]))
+                _check_odometry_length(driven_m, follower.length_m, cfg.max_length_ratio)
             stamps.append(scan.stamp_ns)
             T_est.append(T_map_base)
             T_true.append(robot.T_map_base)
