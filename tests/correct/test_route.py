@@ -98,6 +98,14 @@ def test_a_repeat_of_the_corrected_route_starts_on_and_follows_it(first_pass) ->
     assert s["true_lateral_rmse_m"] < first["true_lateral_rmse_m"] + 0.01
     assert s["lateral_band95_coverage"] >= 0.9  # the corrected map declares its 10 cm
     assert evaluate_route(site, "rc").modality == "VirT&R corrected"
+    # the forecast simulates the reconstruction taken into the route's metric frame: the
+    # submaps (what the robot saw) and the simulated scans then agree, as the repeat found
+    from virtr.forecast.site import run_forecast
+
+    fc = run_forecast(site, "rc")
+    assert "metric frame" in fc.mesh_source
+    assert sum(st.quality == "weak" for st in fc.stretches) <= 1
+    assert not any("no_return" in st.reasons for st in fc.stretches)
 
 
 def test_bad_inputs_are_refused_and_nothing_is_half_written(first_pass) -> None:

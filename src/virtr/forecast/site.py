@@ -102,11 +102,14 @@ def _route_inputs(site: Path, route: str) -> tuple[Path, str]:
     return db, str(sha)
 
 
-def recon_mesh(site_dir: str | os.PathLike[str]) -> tuple[Any, str]:
+def recon_mesh(site_dir: str | os.PathLike[str], route: str | None = None) -> tuple[Any, str]:
     """The reconstruction as a ray-casting mesh (a ``WorldMesh``) and a note of its source.
 
     ``SITE/recon/mesh.ply`` when present, else the DSM (``surface_z_m`` of heightfield.npz)
-    meshed on its grid: what the reconstruction says the surfaces are. Labels are all 0.
+    meshed on its grid: what the reconstruction says the surfaces are. Labels are all 0. For a
+    route made by ``virtr correct`` (its ``correction.json`` under ``SITE/routes/<route>``) the
+    mesh is taken back through the route's displacement field into its metric frame, where its
+    teach path and LiDAR map lie.
     """
     from virtr.io.meshops import grid_mesh
     from virtr.io.ply import read_mesh_ply
@@ -130,8 +133,13 @@ def recon_mesh(site_dir: str | os.PathLike[str]) -> tuple[Any, str]:
         v, f = grid_mesh(origin, res, surface)
         source = "grid of SITE/recon/heightfield.npz"
     f = np.asarray(f, dtype=np.int32)
-    mesh = WorldMesh(np.asarray(v, np.float64), f, np.zeros((len(v), 3), np.uint8),
-                     np.zeros(len(f), np.uint8))  # fmt: skip
+    v = np.asarray(v, np.float64)
+    if route is not None and (Path(site_dir) / "routes" / route / "correction.json").is_file():
+        from virtr.correct.route import load_correction
+
+        v = load_correction(Path(site_dir) / "routes" / route)["field"].inverse(v)
+        source += f", taken into route {route!r}'s metric frame by its correction"
+    mesh = WorldMesh(v, f, np.zeros((len(v), 3), np.uint8), np.zeros(len(f), np.uint8))
     return mesh, source
 
 
@@ -184,7 +192,7 @@ def run_forecast(
             raise DataError(f"teach map {db} has {len(teach)} teach vertices; rebuild it "
                             f"(`virtr map --site {site} --route {route}`)")  # fmt: skip
         V = TeachVertices.from_vertices(teach)
-        mesh, source = recon_mesh(site)
+        mesh, source = recon_mesh(site, route)
         simulate = recon_lidar(mesh, cfg.lidar_preset)
         samples = predict_samples(V, g.submap, simulate, WarthogParams().T_base_lidar, cfg)
     stretches = classify_stretches(V, samples, cfg)
