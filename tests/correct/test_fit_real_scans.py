@@ -11,30 +11,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared_data import SHARED_DATA
+from repeat.balm_variants import have_balm, load_balm_scans
 from virtr.correct.fit import FieldFitConfig, fit_field
 from virtr.graph.cloud import estimate_normals, voxelize
 
-BALM = SHARED_DATA / "lidar" / "balm_realworld"
 WAVE = 2 * np.pi / 25.0
 
-pytestmark = pytest.mark.skipif(
-    not (BALM / "alidarPose.csv").is_file(), reason="the BALM scans of ../shared/data are absent"
-)
+pytestmark = pytest.mark.skipif(not have_balm(), reason="no BALM scans in ../shared/data")
 
 
 @pytest.fixture(scope="module")
 def balm() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    from virtr.io.scan_sequence import (
-        poses_for_files,
-        read_pose_blocks,
-        read_scan_folder,
-        scan_files,
-    )
-
-    files = scan_files(BALM)
-    stamps, T = poses_for_files(*read_pose_blocks(BALM / "alidarPose.csv"), files)
-    scans, T = read_scan_folder(BALM, stamps), np.asarray(T)
+    scans, T = load_balm_scans()
 
     def in_world(first: int) -> np.ndarray:
         return np.concatenate(

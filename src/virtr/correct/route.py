@@ -225,16 +225,13 @@ def correct_route(
         DataError: no such run, a run without a metric map or that did not complete, a route
             that is not a reconstruction's, or a fit that does not pair up.
     """
-    from virtr.graph.association import build_teach_map
     from virtr.graph.cloud import corridor_mask, estimate_normals, voxelize
-    from virtr.graph.routes import route_graph_path
-    from virtr.io.atomic import sha256_file, write_json
+    from virtr.io.atomic import write_json
     from virtr.io.backup import keep_replaced
-    from virtr.io.ply import read_cloud_ply, write_cloud_ply
-    from virtr.io.provenance import record as provenance_record
-    from virtr.io.site import site_geo_origin_or_none
+    from virtr.io.ply import read_cloud_ply
     from virtr.repeat.truthframe import teach_to_truth, true_teach_path_file
-    from virtr.teach.pathfile import read_teach_path, write_teach_path
+    from virtr.teach.lidar_route import write_lidar_route
+    from virtr.teach.pathfile import read_teach_path
     from virtr.teach.pilot import route_dir
 
     cfg = config or CorrectionConfig()
@@ -301,44 +298,27 @@ def correct_route(
         "figures": {k: figures[k] for k in ("metric_map_points", "path_moved_m")},
     }
     mapping = teach_to_truth(site, "recon")
+    true = None  # the twin: where the taught route lies in the world
+    if mapping.mapping is not None:
+        true = TeachPath(path_map.stamps_ns.copy(), _poses_in_truth(mapping, path_map))
     old = [out, true_teach_path_file(site, name).parent]
     with keep_replaced(site, f"correct-{name}", [p for p in old if p.exists()]):
-        files = {
-            "teach_path": out / "teach_path.csv",
-            "lidar_map": out / "lidar_map.ply",
-            "graph": route_graph_path(site, name),
-            "correction": out / CORRECTION_FILE,
-        }
-        write_teach_path(files["teach_path"], path_metric, site=site.name, provenance=provenance)
-        write_cloud_ply(files["lidar_map"], metric.astype(np.float32))
-        if mapping.mapping is not None:  # the twin: where the taught route lies in the world
-            files["true_path"] = true_teach_path_file(site, name)
-            write_teach_path(
-                files["true_path"],
-                TeachPath(path_map.stamps_ns.copy(), _poses_in_truth(mapping, path_map)),
-                site=site.name,
-                provenance={
-                    "created_by": "virtr.correct.correct_route",
-                    "what": f"twin truth: route {route!r}'s taught path mapped into the world",
-                },
-            )
-        origin = site_geo_origin_or_none(site)
-        report = build_teach_map(
+        files, report = write_lidar_route(
+            site,
+            name,
             path_metric,
             metric,
-            files["graph"],
             cfg.association,
-            cloud_sha256=sha256_file(files["lidar_map"]),
-            site=site.name,
-            route=name,
+            provenance,
+            ("teach_path", "truth"),
+            true_path=true,
+            true_what=f"twin truth: route {route!r}'s taught path mapped into the world",
             metadata={
-                "map_source": "lidar",
                 "corrected_from": {"route": route, "run": run_id},
                 "map_error_sigma_m": cfg.map_error_sigma_m,
-                "derived_from": provenance_record(site, ("teach_path", "truth"), name),
-                **({"geo_origin": origin} if origin else {}),
             },
         )
+        files["correction"] = out / CORRECTION_FILE
         figures["teach_map"] = report.to_dict()
         write_json(
             files["correction"],

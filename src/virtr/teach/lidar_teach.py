@@ -167,15 +167,9 @@ def teach_route_lidar(
         InputError: bad waypoints. DataError: no ground-truth world.
         SimulationError: the drive failed or the odometry lost track.
     """
-    from virtr.graph.association import build_teach_map
-    from virtr.graph.routes import route_graph_path
-    from virtr.io.atomic import sha256_file
-    from virtr.io.ply import write_cloud_ply
-    from virtr.io.site import site_geo_origin_or_none
-    from virtr.repeat.truthframe import true_teach_path_file
     from virtr.sim.follower import FollowerConfig, PurePursuit
     from virtr.sim.twin import TwinRobot
-    from virtr.teach.pathfile import write_teach_path
+    from virtr.teach.lidar_route import write_lidar_route
     from virtr.world.store import load_world
 
     cfg = config or LidarTeachConfig()
@@ -241,11 +235,6 @@ def teach_route_lidar(
         "odometry_drift_percent": float(100 * err[-1] / max(length, 1e-9)),
         "wall_time_s": time.perf_counter() - wall0,
     }
-    files = {
-        "teach_path": out / "teach_path.csv",
-        "lidar_map": out / "lidar_map.ply",
-        "graph": route_graph_path(site, route_name),
-    }
     provenance = {
         "created_by": "virtr.teach.teach_route_lidar",
         "map_source": "lidar",
@@ -254,32 +243,16 @@ def teach_route_lidar(
         "figures": figures,
         "derived_from": provenance_record(site, ("truth",)),
     }
-    write_teach_path(files["teach_path"], teach, site=site.name, provenance=provenance)
-    files["true_path"] = true_teach_path_file(site, route_name)
-    write_teach_path(
-        files["true_path"],
-        TeachPath(teach.stamps_ns, true),
-        site=site.name,
-        provenance={
-            "created_by": "virtr.teach.teach_route_lidar",
-            "what": "twin truth: where the LT&R teach pass really drove",
-        },
-    )
-    write_cloud_ply(files["lidar_map"], cloud.astype(np.float32))
-    origin = site_geo_origin_or_none(site)
-    report = build_teach_map(
+    files, report = write_lidar_route(
+        site,
+        route_name,
         teach,
         cloud,
-        files["graph"],
         cfg.association,
-        cloud_sha256=sha256_file(files["lidar_map"]),
-        site=site.name,
-        route=route_name,
-        metadata={
-            "map_source": "lidar",
-            "derived_from": provenance_record(site, ("teach_path", "truth"), route_name),
-            **({"geo_origin": origin} if origin else {}),
-        },
+        provenance,
+        ("teach_path", "truth"),
+        true_path=TeachPath(teach.stamps_ns, true),
+        true_what="twin truth: where the LT&R teach pass really drove",
     )
     figures["teach_map"] = report.to_dict()
     return LidarTeachResult(out, teach, true, figures, files)
@@ -304,17 +277,12 @@ def teach_route_from_scans(
     Returns:
         JSON-ready figures (length, scans, map points, teach map report).
     """
-    from virtr.graph.association import build_teach_map
-    from virtr.graph.routes import route_graph_path
-    from virtr.io.atomic import sha256_file
-    from virtr.io.ply import write_cloud_ply
-    from virtr.io.site import site_geo_origin_or_none
     from virtr.localize.odometry_map import map_from_scans
-    from virtr.teach.pathfile import write_teach_path
+    from virtr.teach.lidar_route import write_lidar_route
 
     cfg = config or LidarTeachConfig()
     site = Path(site_dir)
-    out = route_dir(site, route_name)
+    route_dir(site, route_name)  # a bad name is refused before the odometry runs
     T0 = np.eye(4) if T_map_start is None else se3.validate_pose(T_map_start, "T_map_start")
     T_bl = np.eye(4) if T_base_lidar is None else T_base_lidar
     odo_cfg = cfg.odometry.with_period_of([s.stamp_ns for s in scans], default_s=0.1)
@@ -330,22 +298,8 @@ def teach_route_from_scans(
         "config": config_to_dict(cfg),
         "figures": figures,
     }
-    write_teach_path(out / "teach_path.csv", teach, site=site.name, provenance=prov)
-    write_cloud_ply(out / "lidar_map.ply", cloud.astype(np.float32))
-    origin = site_geo_origin_or_none(site)
-    report = build_teach_map(
-        teach,
-        cloud,
-        route_graph_path(site, route_name),
-        cfg.association,
-        cloud_sha256=sha256_file(out / "lidar_map.ply"),
-        site=site.name,
-        route=route_name,
-        metadata={
-            "map_source": "lidar",
-            "derived_from": provenance_record(site, ("teach_path",), route_name),
-            **({"geo_origin": origin} if origin else {}),
-        },
+    _files, report = write_lidar_route(
+        site, route_name, teach, cloud, cfg.association, prov, ("teach_path",)
     )
     figures["teach_map"] = report.to_dict()
     return figures
