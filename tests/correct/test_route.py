@@ -114,6 +114,8 @@ def test_bad_inputs_are_refused_and_nothing_is_half_written(first_pass) -> None:
         correct_route(site, "r", run_id, "r")
     with pytest.raises(DataError, match="holds no repeat run"):
         correct_route(site, "r", "repeat-999", "rx")
+    with pytest.raises(InputError, match="invalid run id"):
+        correct_route(site, "r", "../r/" + run_id, "rx")
     plain = run_repeat(site, "r", RepeatConfig(lidar_preset=LIDAR, seed=4, max_duration_s=3.0))
     with pytest.raises(DataError, match="recorded no metric map.*--record-map"):
         correct_route(site, "r", plain.run_id, "rx")

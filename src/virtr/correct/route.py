@@ -175,13 +175,17 @@ def distortion_stretches(
     return out
 
 
-def _read_run(site: Path, route: str, run_id: str) -> tuple[Path, dict, np.ndarray]:
-    """The run folder, its log arrays and its metric map (odometry frame)."""
+def _read_run(site: Path, route: str, run_id: str) -> tuple[dict, np.ndarray]:
+    """The run's log arrays and its metric map (odometry frame), once the run is checked:
+    complete, recorded with ``--record-map``, and made on the route's teach path as it is."""
     from virtr.io.ply import read_cloud_ply
-    from virtr.repeat.record import METRIC_MAP, runs_dir
+    from virtr.io.provenance import require_fresh
+    from virtr.repeat.record import METRIC_MAP, RUN_ID, runs_dir
 
+    if not RUN_ID.match(run_id):
+        raise InputError(f"invalid run id {run_id!r}: a run folder's name (letters, digits, _.-)")
     run = runs_dir(site, route) / run_id
-    if not (run / "log.npz").is_file():
+    if not (run / "log.npz").is_file() or not (run / "summary.json").is_file():
         raise DataError(
             f"{run} holds no repeat run (no log.npz); list the route's runs with "
             f"`ls {runs_dir(site, route)}`"
@@ -192,6 +196,9 @@ def _read_run(site: Path, route: str, run_id: str) -> tuple[Path, dict, np.ndarr
             f"`virtr repeat --site {site} --route {route} --record-map` and correct from that run"
         )
     summary = json.loads((run / "summary.json").read_text())
+    # a pass on an older teach path or reconstruction is not aligned with this one
+    rebuild = f"virtr repeat --site {site} --route {route} --record-map"
+    require_fresh(site, summary.get("derived_from"), f"run {run_id}", rebuild, route)
     if not summary.get("completed"):
         raise DataError(
             f"run {run_id} did not complete the route ({summary.get('stop_reason', '?')}): its "
@@ -202,7 +209,7 @@ def _read_run(site: Path, route: str, run_id: str) -> tuple[Path, dict, np.ndarr
     if "T_odom_base_est" not in log:
         raise DataError(f"run {run_id}'s log has no odometry poses; it predates --record-map")
     points, _n, _c = read_cloud_ply(run / METRIC_MAP)
-    return run, log, points
+    return log, points
 
 
 def correct_route(
@@ -231,7 +238,7 @@ def correct_route(
     from virtr.io.ply import read_cloud_ply
     from virtr.repeat.truthframe import teach_to_truth, true_teach_path_file
     from virtr.teach.lidar_route import write_lidar_route
-    from virtr.teach.pathfile import read_teach_path
+    from virtr.teach.pathfile import read_teach_path, read_teach_path_meta
     from virtr.teach.pilot import route_dir
 
     cfg = config or CorrectionConfig()
@@ -243,18 +250,14 @@ def correct_route(
     src_dir = route_dir(site, route)
     if not (src_dir / "teach_path.csv").is_file():
         raise DataError(f"route {route!r} has no teach path ({src_dir}); teach it first")
-    meta = (
-        json.loads((src_dir / "teach_path.json").read_text())
-        if (src_dir / "teach_path.json").is_file()
-        else {}
-    )
+    meta = read_teach_path_meta(src_dir / "teach_path.csv")
     if meta.get("provenance", {}).get("map_source") == "lidar":
         raise DataError(
             f"route {route!r} was taught by LiDAR: its map is metric already, nothing to correct"
         )
     if out.exists() and not overwrite:
         raise InputError(f"route {name!r} exists ({out}); give --overwrite to replace it")
-    _run, log, metric_odom = _read_run(site, route, run_id)
+    log, metric_odom = _read_run(site, route, run_id)
     ok = np.asarray(log["accepted"], dtype=bool)
     if ok.mean() < cfg.min_accepted_fraction:
         raise DataError(

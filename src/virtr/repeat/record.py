@@ -57,7 +57,8 @@ LOG_FIELDS = {
 METRIC_MAP = "metric_map.ply"
 """A run's recorded metric map (odometry frame), when it recorded one."""
 
-_RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+"""What a run id may be: a plain folder name."""
 
 
 @dataclass
@@ -166,7 +167,7 @@ def write_run(
         metric_map_odom_m: (P, 3) recorded map points in the odometry frame, metres, written
             as :data:`METRIC_MAP` (None: none recorded).
     """
-    if not _RUN_ID.match(run_id):
+    if not RUN_ID.match(run_id):
         raise InputError(f"invalid run id {run_id!r}: letters, digits, '_', '.', '-'")
     out = runs_dir(site_dir, route) / run_id
     if out.exists():
