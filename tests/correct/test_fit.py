@@ -77,6 +77,7 @@ def test_the_field_recovers_a_bend_and_scale_along_the_street(street) -> None:
     assert np.abs(err_lateral).max() < 0.12
     assert np.sqrt(np.mean((d_est[:, 0] - d_true[:, 0]) ** 2)) < 0.05  # along the path
     assert fit.residual_rms_m < 0.07 and fit.inlier_fraction > 0.95
+    assert 0.1 < fit.horizontal_fraction < 0.9
     assert fit.iterations[-1]["rms_m"] < fit.iterations[0]["rms_m"]  # the pairs tighten
 
 
@@ -92,6 +93,15 @@ def test_a_scale_error_alone_costs_the_strain_prior_nothing(street) -> None:
     assert np.abs(d_est[:, :2] - d_true[:, :2]).max() < 0.02
     with pytest.raises(DataError, match="initial_affine"):
         fit_field(source, target, normals, initial_affine=np.eye(2))
+
+
+def test_ground_alone_is_refused_as_unobservable() -> None:
+    rng = np.random.default_rng(3)
+    g = np.mgrid[-60:60:0.4, -25:25:0.4].reshape(2, -1).T
+    ground = np.column_stack([g, 0.02 * rng.standard_normal(len(g))])  # an open field
+    normals = np.tile([0.0, 0.0, 1.0], (len(ground), 1))
+    with pytest.raises(DataError, match=r"0\.0 % of the paired points lie on structure"):
+        fit_field(ground + rng.uniform(-0.1, 0.1, ground.shape) * [1, 1, 0], ground, normals)
 
 
 def test_clouds_that_do_not_overlap_are_refused(street) -> None:

@@ -63,6 +63,10 @@ class FieldFitConfig:
     """Grid margin around the source points, metres."""
     min_pairs: int = 1000
     """Fewest pairs an iteration may have before the fit is refused."""
+    min_horizontal_fraction: float = 0.02
+    """Fewest of the final pairs on structure (normal nearer horizontal than vertical) before
+    the fit is refused: with ground alone the field's horizontal part is not observed (an open
+    field; the twin's structured routes have 27-31 %)."""
 
     def __post_init__(self) -> None:
         for name in ("spacing_m", "bend_sigma_m", "shift_sigma_m", "residual_sigma_m"):
@@ -70,6 +74,8 @@ class FieldFitConfig:
                 raise ConfigError(f"FieldFitConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.strain_sigma is not None and not self.strain_sigma > 0:
             raise ConfigError(f"FieldFitConfig.strain_sigma must be > 0, got {self.strain_sigma}")
+        if not 0.0 <= self.min_horizontal_fraction < 1.0:
+            raise ConfigError("FieldFitConfig.min_horizontal_fraction must be in [0, 1)")
         if not self.gates_m or min(self.gates_m) <= 0:
             raise ConfigError(f"FieldFitConfig.gates_m must be positive, got {self.gates_m}")
 
@@ -83,12 +89,15 @@ class FieldFit:
         iterations: per iteration: gate (m), pairs, weighted rms residual (m), before its solve.
         residual_rms_m: weighted point-to-plane rms after the last solve, pairs of the last gate.
         inlier_fraction: share of source points paired within the last gate after the fit.
+        horizontal_fraction: share of those pairs whose normal is closer to horizontal than
+            to vertical (walls, kerbs, trunks): what observes the field's horizontal part.
     """
 
     field: DisplacementField
     iterations: list[dict] = field(default_factory=list)
     residual_rms_m: float = float("nan")
     inlier_fraction: float = float("nan")
+    horizontal_fraction: float = float("nan")
 
 
 def _pairs(
@@ -124,7 +133,7 @@ def fit_field(
 
     Raises:
         DataError: too few points pair up (the clouds are not aligned to within the first
-            gate, or do not overlap).
+            gate, or do not overlap), or too few lie on structure (ground alone).
     """
     cfg = config or FieldFitConfig()
     src = np.asarray(source_m, dtype=np.float64).reshape(-1, 3)
@@ -190,12 +199,21 @@ def fit_field(
     values = coef[:N] + node_affine @ coef[N:]
     field_ = DisplacementField(grid, values)
     moved = field_.apply(src)
-    ok, _n, r = _pairs(tree, nrm, tgt, moved, cfg.gates_m[-1])
+    ok, n, r = _pairs(tree, nrm, tgt, moved, cfg.gates_m[-1])
     u = r / cfg.residual_sigma_m
     w = 1.0 / (1.0 + (u / cfg.cauchy_scale) ** 2)
+    horizontal = float(np.mean(np.abs(n[:, 2]) < np.sqrt(0.5))) if len(ok) else 0.0
+    if horizontal < cfg.min_horizontal_fraction:
+        raise DataError(
+            f"only {100 * horizontal:.1f} % of the paired points lie on structure (walls, kerbs, "
+            f"trunks; min_horizontal_fraction = {cfg.min_horizontal_fraction}): the metric map "
+            "sees ground alone, so the map's horizontal bend is not observed and the route "
+            "cannot be corrected"
+        )
     return FieldFit(
         field_,
         iterations,
         float(np.sqrt(np.sum(w * r**2) / max(np.sum(w), 1e-12))),
         float(len(ok) / len(src)),
+        horizontal,
     )

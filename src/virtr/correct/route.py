@@ -287,6 +287,7 @@ def correct_route(
         "fit": {
             "residual_rms_m": fit.residual_rms_m,
             "inlier_fraction": fit.inlier_fraction,
+            "horizontal_fraction": fit.horizontal_fraction,
             "iterations": fit.iterations,
             "nodes": fit.field.grid.num_nodes,
         },
