@@ -86,3 +86,22 @@ def test_file_form_round_trips_and_refuses_other_data() -> None:
         FieldGrid(np.zeros(2), 0.0, (3, 3))
     with pytest.raises(InputError, match="values"):
         DisplacementField(f.grid, np.zeros((3, 3)))
+
+
+def test_a_path_taught_on_a_turned_shifted_map_comes_back_straight() -> None:
+    from virtr.core import se3
+    from virtr.core.types import TeachPath
+    from virtr.correct.route import corrected_path
+
+    theta = np.radians(3.0)
+    R = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    shift = np.array([0.4, -0.2])
+    f = _field(lambda xy: np.column_stack([xy @ (R - np.eye(2)).T + shift, np.zeros(len(xy))]))
+    # the metric path: along x at y = 2; the map shows it turned by 3 degrees and shifted
+    metric = np.stack([se3.pose_from_xyz_yaw(x, 2.0, 0.0, 0.0) for x in np.arange(-20, 20, 1.0)])
+    taught = metric.copy()
+    taught[:, :3, 3] = f.apply(metric[:, :3, 3])
+    taught[:, :2, :2] = R @ metric[:, :2, :2]
+    back = corrected_path(TeachPath(np.arange(len(metric)) * 50_000_000, taught), f)
+    np.testing.assert_allclose(back.T_map_base[:, :3, 3], metric[:, :3, 3], atol=1e-8)
+    np.testing.assert_allclose(se3.yaw_of(back.T_map_base), 0.0, atol=1e-9)
