@@ -65,7 +65,7 @@ def virtr(*args: str) -> str:
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode not in (0, 2):  # 2: a repeat that did not complete (reported below)
         raise SystemExit(f"{' '.join(args)} failed:\n{p.stdout}\n{p.stderr}")
-    return p.stdout
+    return p.stdout if p.returncode == 0 else p.stdout + p.stderr.strip()
 
 
 def build_site(site: Path, preset: str, model: str) -> None:
@@ -133,6 +133,10 @@ def main() -> None:
                         "correct", "--site", str(site), "--route", "default", "--run", run_id,
                         "--overwrite",
                     )  # fmt: skip
+                    if not txt.startswith("corrected route"):  # refused: say so, go on
+                        lines.append(f"{preset:8s} {model:9s} corrected  NOT corrected: {txt}")
+                        print(lines[-1], flush=True)
+                        continue
                     print(txt.splitlines()[0], flush=True)
                     _, s = repeat(site, "default-corrected", "--seed", "1", *extra)
                 else:
