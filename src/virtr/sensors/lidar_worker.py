@@ -4,7 +4,8 @@ Open3D's ``RaycastingScene.cast_rays`` holds the GIL for the whole cast, so a th
 the robot's estimator while the twin casts the next sweep. A child process can: it builds the
 ray-casting scene once, keeps the sensor's random generator, and casts sweeps strictly in the
 order they were submitted, so its scans are bit-identical to an in-process model's with the
-same seed.
+same seed. The child ends itself when its parent process is gone (killed, or exited without
+closing the worker), so a killed twin or repeat leaves no process behind.
 
 Example:
     >>> import numpy as np
@@ -22,6 +23,9 @@ Example:
 from __future__ import annotations
 
 import multiprocessing
+import os
+import threading
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
@@ -42,8 +46,21 @@ def sensor_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), 7411])
 
 
+PARENT_POLL_S = 0.5
+"""How often the child checks that its parent is still there, seconds."""
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """End this (child) process once it is no longer ``parent_pid``'s: a killed parent's
+    children are handed to another process and would otherwise wait on its pipe forever."""
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(0)
+
+
 def _start(world: World | WorldMesh, config: LidarConfig | str, seed: int) -> None:
     global _MODEL, _RNG
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     # one Embree thread: the robot's estimator has the other core (idle TBB workers spin)
     _MODEL, _RNG = LidarModel(world, config, num_threads=1), sensor_rng(seed)
 
