@@ -132,3 +132,19 @@ def test_bad_inputs_are_refused_and_nothing_is_half_written(first_pass) -> None:
     res = correct_route(site, "r", run_id, "rc", overwrite=True)  # the same again: replaced
     assert res.files["teach_path"].read_bytes() == before
     assert any((site / "backups").rglob("teach_path.csv"))  # the old one kept
+
+
+def test_without_the_twin_s_mapping_no_truth_is_written(first_pass, tmp_path) -> None:
+    """On a real site (no recon mapping) the route is corrected alike, with no true path."""
+    import shutil
+
+    site, run_id = first_pass
+    real = tmp_path / "real"
+    shutil.copytree(site, real, ignore=shutil.ignore_patterns("rc", "backups"))
+    (real / "truth" / "recon_mapping.json").unlink()
+    res = correct_route(real, "r", run_id, "rc")
+    assert "true_path" not in res.files
+    assert not (real / "truth" / "routes" / "rc").exists()
+    # the same fit as on the twin site: the correction never reads the truth
+    twin = load_correction(site / "routes" / "rc")
+    np.testing.assert_allclose(res.fit.field.values, twin["field"].values, atol=1e-5)
