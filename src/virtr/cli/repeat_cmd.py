@@ -129,18 +129,24 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="deformable localization: the map's expected local strain (0.01 = 1 %%) that "
         "starts its prior (default 0.03, then learnt along the route)",
     )
-    p.add_argument(
-        "--record-map",
-        action="store_true",
-        help="also save the scans' points in the odometry frame (0.2 m voxels) as the run's "
-        "metric_map.ply: the first pass that `virtr correct` fits the reconstruction to",
-    )
+    add_record_map_option(p)
     p.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
     p.set_defaults(func=run_repeat_cmd)
 
 
 RECORD_MAP_VOXEL_M = 0.2
 """Voxel of ``--record-map``'s metric map, metres (fine enough for a 0.1 m map's fit)."""
+
+
+def add_record_map_option(p: argparse.ArgumentParser) -> None:
+    """``--record-map`` of ``virtr repeat`` and ``virtr robot repeat``."""
+    p.add_argument(
+        "--record-map",
+        action="store_true",
+        help=f"also save the scans' points in the odometry frame ({RECORD_MAP_VOXEL_M:g} m "
+        "voxels) as the run's metric_map.ply: the first pass that `virtr correct` fits the "
+        "reconstruction to",
+    )
 
 
 def run_repeat_cmd(args: argparse.Namespace) -> int:

@@ -17,7 +17,7 @@ from virtr.cli.common import (
     path_arg,
     require_route_map,
 )
-from virtr.cli.repeat_cmd import MAX_CRUISE_MPS, RECORD_MAP_VOXEL_M
+from virtr.cli.repeat_cmd import MAX_CRUISE_MPS, RECORD_MAP_VOXEL_M, add_record_map_option
 
 _DURATION = bounded_float(0.0, MAX_DURATION_S, "s", lo_open=True)
 _EXTRINSIC = bounded_float(-100.0, 100.0)
@@ -108,12 +108,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="also record the clouds, commands and estimates into this ROS 2 bag (MCAP)",
     )
     r.add_argument("--run-id", default=None, help="run folder name (default robot-NNN)")
-    r.add_argument(
-        "--record-map",
-        action="store_true",
-        help="also save the scans' points in the odometry frame (0.2 m voxels) as the run's "
-        "metric_map.ply: the first pass that `virtr correct` fits the reconstruction to",
-    )
+    add_record_map_option(r)
     r.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
     r.set_defaults(func=run_robot_repeat_cmd)
     t = rsub.add_parser(

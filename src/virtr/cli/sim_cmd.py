@@ -233,11 +233,12 @@ def _serve_start(site: Path, route: str | None, world: object) -> tuple[float, f
         dense = P.resample(np.asarray(world.default_route_xy_m, dtype=np.float64)[:, :2], 0.1)
         return float(dense[0, 0]), float(dense[0, 1]), float(P.headings_rad(dense[:20])[0])
     from virtr.repeat.teachmap import open_teach_map
-    from virtr.repeat.truthframe import start_pose_in_truth
+    from virtr.repeat.truthframe import start_pose_in_truth, teach_to_truth
 
     tmap = open_teach_map(site, route)
     try:
-        T = start_pose_in_truth(site, route, tmap.vertices.T_map_vertex[0], tmap.source)
+        truth = teach_to_truth(site, tmap.source)
+        T = start_pose_in_truth(site, route, tmap.vertices.T_map_vertex[0], truth)
     finally:
         tmap.close()
     return float(T[0, 3]), float(T[1, 3]), float(se3.yaw_of(T))

@@ -134,9 +134,9 @@ def recon_mesh(site_dir: str | os.PathLike[str], route: str | None = None) -> tu
         source = "grid of SITE/recon/heightfield.npz"
     f = np.asarray(f, dtype=np.int32)
     v = np.asarray(v, np.float64)
-    if route is not None and (Path(site_dir) / "routes" / route / "correction.json").is_file():
-        from virtr.correct.route import load_correction
+    from virtr.correct.route import CORRECTION_FILE, load_correction
 
+    if route is not None and (Path(site_dir) / "routes" / route / CORRECTION_FILE).is_file():
         v = load_correction(Path(site_dir) / "routes" / route)["field"].inverse(v)
         source += f", taken into route {route!r}'s metric frame by its correction"
     mesh = WorldMesh(v, f, np.zeros((len(v), 3), np.uint8), np.zeros(len(f), np.uint8))

@@ -233,9 +233,8 @@ def run_repeat(
         )
         stack.callback(robot.close)
         fx, fy, fyaw = cfg.start_offset_m
-        T_start = start_pose_in_truth(
-            site, route, V.T_map_vertex[0], tmap.source
-        ) @ se3.pose_from_xyz_yaw(fx, fy, 0.0, np.radians(fyaw))
+        T_start = start_pose_in_truth(site, route, V.T_map_vertex[0], truth)
+        T_start = T_start @ se3.pose_from_xyz_yaw(fx, fy, 0.0, np.radians(fyaw))
         robot.reset(T_start[0, 3], T_start[1, 3], float(se3.yaw_of(T_start)))
         est_cfg, mode, mode_reason = estimator_for_map(
             cfg.estimator, site, tmap.source, tmap.metadata, cfg.localization

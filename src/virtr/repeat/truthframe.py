@@ -78,13 +78,13 @@ def teach_path_in_truth(
 
 
 def start_pose_in_truth(
-    site_dir: str | os.PathLike[str], route: str, T_teach_start: np.ndarray, map_source: str
+    site_dir: str | os.PathLike[str], route: str, T_teach_start: np.ndarray, truth: TeachToTruth
 ) -> np.ndarray:
     """(4, 4) true pose (x, y, yaw; z = 0) where a repeat of ``route`` starts in the twin.
 
     The start of the route's recorded true path when it has one (an LT&R teach pass, a route
     corrected by ``virtr correct``: its teach frame is the metric frame of a pass, not the
-    world's); else the teach path's start mapped by :func:`teach_to_truth`.
+    world's); else the teach path's start mapped by ``truth`` (:func:`teach_to_truth`).
     """
     f = true_teach_path_file(site_dir, route)
     if f.is_file():
@@ -92,7 +92,7 @@ def start_pose_in_truth(
 
         T0 = read_teach_path(f).T_map_base[0]
         return se3.pose_from_xyz_yaw(T0[0, 3], T0[1, 3], 0.0, float(se3.yaw_of(T0)))
-    return teach_to_truth(site_dir, map_source).start_pose(T_teach_start)
+    return truth.start_pose(T_teach_start)
 
 
 def teach_to_truth(site_dir: str | os.PathLike[str], map_source: str) -> TeachToTruth:
