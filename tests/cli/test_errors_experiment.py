@@ -86,6 +86,7 @@ CASES = [
     _e("paper-preset-unknown", "--paper", "--preset", "moon", fix=("moon", "parking")),
     _e("paper-preset-twice", "--paper", "--preset", "dome", "--preset", "dome", fix=("twice",)),
     _e("nothing-to-run", "--no-ltr", "--no-virtr", fix=("virtual", "ltr")),
+    _e("correct-without-virtr", "--no-virtr", "--correct", fix=("--correct", "--no-virtr")),
     _e("paper-with-repeats", "--paper", "--repeats", "3", fix=("--paper", "drop --repeats")),
     _e("repeats-zero", "--repeats", "0", fix=("--repeats", "1 <= n <= 1000")),
     _e("repeats-negative", "--repeats", "-1", fix=("--repeats",)),

@@ -76,6 +76,10 @@ def test_the_corrected_route_lies_where_the_taught_path_truly_is(first_pass, cap
     moved = c["path_moved_m"]
     assert 0.05 < moved["median"] < 1.0  # the bend is 0.3 m and the scale 1 % about the centre
     assert c["distortion"] and all(abs(d["scale_minus_1"]) < 0.05 for d in c["distortion"])
+    # parking's kerbs, cars and poles are never far: nothing is flagged as interpolated
+    assert all(d["structure_distance_max_m"] < 10.0 for d in c["distortion"])
+    assert c["interpolated"] == {"observed_within_m": 10.0, "length_m": 0.0, "stretches_m": []}
+    assert "INTERPOLATED" not in out
     with GraphStore.open(site / "routes" / "rc" / "graph.sqlite") as g:
         assert g.metadata["map_source"] == "lidar"
         assert g.metadata["corrected_from"] == {"route": "r", "run": run_id}
@@ -148,3 +152,57 @@ def test_without_the_twin_s_mapping_no_truth_is_written(first_pass, tmp_path) ->
     # the same fit as on the twin site: the correction never reads the truth
     twin = load_correction(site / "routes" / "rc")
     np.testing.assert_allclose(res.fit.field.values, twin["field"].values, atol=1e-5)
+
+
+def test_the_pass_s_affine_view_fits_only_what_its_path_spans() -> None:
+    """A straight pass (along x, centimetres of noise across) gives the along-track scale and
+    no across-track gradient: the least-squares fit set it to tens of per cent (a 20 m route's
+    correction then went 28 cm the wrong way)."""
+    from virtr.correct.route import AFFINE_SPAN_M, affine_from_pass
+
+    rng = np.random.default_rng(3)
+    x = np.linspace(-10.0, 10.0, 400)
+    metric = np.column_stack([x + 5.0, 3.0 + 0.01 * rng.standard_normal(400), np.zeros(400)])
+    M_true = np.array([[0.01, 0.0, 0.02], [0.002, 0.0, -0.03], [0.0, 0.0, 0.1]])  # scale 1 %
+    X = np.column_stack([metric[:, :2], np.ones(400)])
+    localized = metric + X @ M_true.T + 0.005 * rng.standard_normal((400, 3))
+    M = affine_from_pass(metric, localized)
+    spread2 = np.var(x)
+    shrink = spread2 / (spread2 + AFFINE_SPAN_M**2)
+    assert M[0, 0] == pytest.approx(0.01 * shrink, abs=5e-4)
+    assert M[1, 0] == pytest.approx(0.002 * shrink, abs=5e-4)
+    assert np.abs(M[:, 1]).max() < 1e-3  # across the path: held, not fitted to the noise
+    centre = np.array([5.0, 3.0, 1.0])
+    assert M @ centre == pytest.approx(M_true @ centre, abs=2e-3)  # the offset where it drove
+    # a path that spans both directions gets both gradients
+    theta = np.linspace(0, 2 * np.pi, 400)
+    loop = np.column_stack([20 * np.cos(theta), 20 * np.sin(theta), np.zeros(400)])
+    M2_true = np.array([[0.01, -0.004, 0.0], [0.004, 0.01, 0.0], [0.0, 0.0, 0.0]])
+    M2 = affine_from_pass(loop, loop + np.column_stack([loop[:, :2], np.ones(400)]) @ M2_true.T)
+    assert M2[:2, :2] == pytest.approx(M2_true[:2, :2] * 200 / (200 + AFFINE_SPAN_M**2), abs=1e-4)
+
+
+def test_stretches_far_from_any_structure_are_flagged_as_interpolated() -> None:
+    """Structure only beside the second half of a straight 60 m path: the first stretch has
+    none within 10 m and is flagged; the distances are the horizontal ones to the nearest."""
+    from virtr.core.types import TeachPath
+    from virtr.correct.field import DisplacementField, FieldGrid
+    from virtr.correct.route import distortion_stretches, structure_distance_m
+
+    x = np.arange(0.0, 60.01, 0.5)
+    T = np.tile(np.eye(4), (len(x), 1, 1))
+    T[:, 0, 3] = x
+    path = TeachPath(np.arange(len(x), dtype=np.int64) * 50_000_000, T)
+    wall_x = np.arange(30.0, 60.01, 0.25)
+    wall = np.column_stack([wall_x, np.full_like(wall_x, 4.0), np.full_like(wall_x, 1.0)])
+    near = structure_distance_m(path, wall)
+    assert near[x >= 30.0] == pytest.approx(4.0, abs=1e-9)
+    assert near[0] == pytest.approx(np.hypot(30.0, 4.0), abs=1e-9)
+    grid = FieldGrid.covering(T[:, :2, 3], 10.0, 20.0)
+    identity = DisplacementField(grid, np.zeros((grid.num_nodes, 3)))
+    rows = distortion_stretches(path, path, identity, wall, observed_within_m=10.0)
+    assert [r["interpolated"] for r in rows] == [True, False, False]
+    assert rows[0]["structure_distance_max_m"] == pytest.approx(30.27, abs=0.01)
+    assert rows[1]["structure_distance_max_m"] == pytest.approx(np.hypot(5.0, 4.0), abs=0.01)
+    assert "interpolated" not in distortion_stretches(path, path, identity)[0]
+    assert np.isinf(structure_distance_m(path, np.zeros((0, 3)))).all()

@@ -26,11 +26,13 @@ ray = pytest.importorskip("ray")
 CFG = ExperimentConfig(
     route_length_m=6.0,
     repeats=(1,),
+    corrected=True,
     recon_overrides=(("point_spacing_m", 0.3), ("max_cameras", 200)),
     repeat=replace_checked(RepeatConfig(), lidar_preset="os1-64-512"),
 )
-"""The smallest experiment that has every stage: a 6 m route, one repeat of each modality,
-a coarse model reconstruction (0.3 m cloud, visibility from 200 cameras), a light LiDAR."""
+"""The smallest experiment that has every stage: a 6 m route, one repeat of each modality (the
+VirT&R one the first pass the corrected route is made from), a coarse model reconstruction
+(0.3 m cloud, visibility from 200 cameras), a light LiDAR."""
 
 TIMING_LOG = {"t_estimator_s", "t_control_s"}
 """Log fields that hold the computer's time (the only ones allowed to differ)."""
@@ -85,10 +87,18 @@ def test_same_tables_logs_and_graphs(both) -> None:
             local / "evaluation" / name
         ).read_text()
     rows = json.loads((local / "evaluation" / "table_ii.json").read_text())["rows"]
-    assert {r["modality"] for r in rows} == {"VirT&R", "LT&R"}
-    for route in ("virtr", "ltr"):
+    assert {r["modality"] for r in rows} == {"VirT&R", "LT&R", "VirT&R corrected"}
+    for route in ("virtr", "ltr", "virtr-corrected"):
         _assert_same_run(local, distributed, route)
-    for rel in ("recon/cloud.ply", "routes/ltr/lidar_map.ply", "routes/virtr/teach_path.csv"):
+    for rel in (
+        "recon/cloud.ply",
+        "routes/ltr/lidar_map.ply",
+        "routes/virtr/teach_path.csv",
+        "runs/virtr/repeat-001/metric_map.ply",  # the first pass came back from its worker
+        "routes/virtr-corrected/teach_path.csv",  # and the correction's worker read it
+        "routes/virtr-corrected/lidar_map.ply",
+        "truth/routes/virtr-corrected/teach_path_true.csv",
+    ):
         assert (local / "parking" / rel).read_bytes() == (
             distributed / "parking" / rel
         ).read_bytes()
@@ -118,7 +128,7 @@ def test_the_baseline_alone_repeats_as_beside_virtr(both, tmp_path: Path) -> Non
     repeat is the one the full experiment made (so sites and modalities can run apart)."""
     import dataclasses
 
-    run_experiment(tmp_path, dataclasses.replace(CFG, virtual=False))
+    run_experiment(tmp_path, dataclasses.replace(CFG, virtual=False, corrected=False))
     assert not (tmp_path / "parking" / "recon").exists()
     assert not (tmp_path / "parking" / "routes" / "virtr").exists()
     rows = json.loads((tmp_path / "evaluation" / "table_ii.json").read_text())["rows"]

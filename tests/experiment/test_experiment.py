@@ -11,14 +11,16 @@ import pytest
 
 from virtr.cli.main import main
 from virtr.core.config import replace_checked
-from virtr.core.errors import DataError, InputError
+from virtr.core.errors import ConfigError, DataError, InputError
 from virtr.evaluate.runs import evaluate_route
 from virtr.experiment.runner import ExperimentConfig, run_experiment
+from virtr.repeat import RECORD_MAP_VOXEL_M
 from virtr.repeat.loop import RepeatConfig
 
 CFG = ExperimentConfig(
     route_length_m=20.0,
     repeats=(2,),
+    corrected=True,
     workers=2,
     repeat=replace_checked(RepeatConfig(), lidar_preset="os1-64-512"),
 )
@@ -34,11 +36,22 @@ def experiment(tmp_path_factory) -> Path:
 def test_tables_report_and_targets(experiment: Path) -> None:
     rows = json.loads((experiment / "evaluation" / "table_ii.json").read_text())["rows"]
     by = {r["modality"]: r for r in rows}
-    assert set(by) == {"VirT&R", "LT&R"} and all(r["route"] == "parking" for r in rows)
+    assert set(by) == {"VirT&R", "LT&R", "VirT&R corrected"}
+    assert all(r["route"] == "parking" for r in rows)
     assert by["VirT&R"]["meas_rmse_cm"] <= 15.0 and by["VirT&R"]["meas_max_cm"] <= 35.0
     assert by["LT&R"]["meas_rmse_cm"] <= 8.0
+    # the corrected route: re-taught from repeat-001's metric map, localized metrically
+    assert by["VirT&R corrected"]["completed"] == "2/2"
+    assert by["VirT&R corrected"]["meas_rmse_cm"] <= 15.0
+    site = experiment / "parking"
+    assert (site / "runs" / "virtr" / "repeat-001" / "metric_map.ply").is_file()
+    assert not (site / "runs" / "virtr" / "repeat-002" / "metric_map.ply").exists()
+    correction = json.loads((site / "routes" / "virtr-corrected" / "correction.json").read_text())
+    assert correction["corrected_from"] == {"route": "virtr", "run": "repeat-001"}
+    stages = json.loads((site / "experiment.json").read_text())
+    assert stages["correction"]["fit"]["horizontal_fraction"] > 0.02
     t1 = json.loads((experiment / "evaluation" / "table_i.json").read_text())["rows"]
-    assert t1[0]["repeats"] == 4 and t1[0]["teach_distance_m"] == pytest.approx(20.0, abs=2.0)
+    assert t1[0]["repeats"] == 6 and t1[0]["teach_distance_m"] == pytest.approx(20.0, abs=2.0)
     html = (experiment / "evaluation" / "report.html").read_text()
     assert "VirT&amp;R" in html and html.count("data:image/png;base64") >= 5
     ev = json.loads((experiment / "evaluation" / "evaluation.json").read_text())
@@ -150,6 +163,12 @@ def test_routes_and_stages_follow_the_modalities(tmp_path: Path) -> None:
     """LT&R alone builds no reconstruction and no virtual teach; VirT&R alone no LT&R teach."""
     from virtr.experiment.runner import SitePlan, experiment_routes
 
+    assert experiment_routes(ExperimentConfig(ltr=False, corrected=True)) == (
+        ("virtr", "virtr-corrected"),
+        ("world", "reconstruction", "virtual_teach", "first_pass", "correction"),
+    )
+    with pytest.raises(ConfigError, match="keep VirT&R"):
+        ExperimentConfig(virtual=False, corrected=True)
     both = experiment_routes(ExperimentConfig())
     assert both == (("virtr", "ltr"), ("world", "reconstruction", "virtual_teach", "ltr_teach"))
     assert experiment_routes(ExperimentConfig(virtual=False)) == (("ltr",), ("world", "ltr_teach"))
@@ -165,6 +184,39 @@ def test_routes_and_stages_follow_the_modalities(tmp_path: Path) -> None:
     assert plan.stage_job("ltr_teach") is not None
     plan.state.mark("ltr_teach", {})
     assert [j.key for j in plan.repeat_jobs()] == [f"ltr/repeat-00{k}" for k in (1, 2, 3)]
+
+
+def test_corrected_stages_wait_for_the_first_pass(tmp_path: Path) -> None:
+    """The correction waits for the first pass, which is the VirT&R route's repeat-001 (not
+    repeated again); the corrected route is repeated once the correction is done."""
+    from virtr.experiment.runner import SitePlan, experiment_routes
+
+    cfg = ExperimentConfig(ltr=False, corrected=True)
+    routes, stages = experiment_routes(cfg)
+    plan = SitePlan(tmp_path / "parking", "parking", cfg, stages, routes, 2)
+    for stage in ("world", "reconstruction"):
+        plan.state.mark(stage, {})
+    assert plan.stage_job("first_pass") is None and plan.stage_job("correction") is None
+    plan.state.mark("virtual_teach", {})
+    first_pass = plan.stage_job("first_pass")
+    assert first_pass is not None and plan.stage_job("correction") is None
+    assert (first_pass.route, first_pass.run_id) == ("virtr", "repeat-001")  # a repeat's outputs
+    assert first_pass.args[2].record_map_voxel_m == RECORD_MAP_VOXEL_M
+    assert first_pass.args[2].seed == cfg.seed + 1  # as the route's repeat-001 would be
+    first = tmp_path / "parking" / "runs" / "virtr" / "repeat-001"
+    first.mkdir(parents=True)
+    (first / "summary.json").write_text("{}")
+    plan.state.mark("first_pass", {})
+    assert plan.stage_job("correction").reads == ("virtr/repeat-001",)
+    assert [j.key for j in plan.repeat_jobs()] == ["virtr/repeat-002"]
+    plan.state.mark("correction", {})
+    assert [j.key for j in plan.repeat_jobs()] == [
+        "virtr/repeat-002",
+        "virtr-corrected/repeat-001",
+        "virtr-corrected/repeat-002",
+    ]
+    seeds = {j.key: j.args[2].seed for j in plan.repeat_jobs()}
+    assert seeds["virtr/repeat-002"] == seeds["virtr-corrected/repeat-002"] == cfg.seed + 2
 
 
 def test_paper_subset_keeps_the_papers_repeats_and_order() -> None:

@@ -50,6 +50,30 @@ def test_manifest_skips_bookkeeping_and_hashes_content(tmp_path) -> None:
     assert m["truth/world.json"] == hashlib.sha256(b'{"a": 1}').hexdigest()
 
 
+def test_a_stage_reads_the_run_folders_it_names_and_gives_none_back(tmp_path) -> None:
+    """``virtr correct`` as a stage reads the first pass's run: it is shipped, and a scratch
+    site's stage neither returns nor deletes it."""
+    site = _site(tmp_path)
+    (site / "runs" / "virtr" / "repeat-001" / ".log.npz.tmp").write_bytes(b"half")
+    (site / "runs" / "virtr" / "repeat-002").mkdir()
+    (site / "runs" / "virtr" / "repeat-002" / "log.npz").write_bytes(b"y")
+    m = SiteHasher().manifest(site, ["virtr/repeat-001", "virtr/repeat-009"])
+    assert sorted(m) == ["recon/cloud.ply", "runs/virtr/repeat-001/log.npz", "truth/world.json"]
+    by_sha = {sha: (site / rel).read_bytes() for rel, sha in m.items()}
+    with NodeCache(tmp_path / "cache").site("parking", m, by_sha.__getitem__) as scratch:
+        assert (scratch / "runs" / "virtr" / "repeat-001" / "log.npz").read_bytes() == b"x"
+        (scratch / "routes" / "virtr-corrected").mkdir(parents=True)
+        (scratch / "routes" / "virtr-corrected" / "teach_path.csv").write_text("0,0\n")
+        changes = site_changes(scratch, m)
+    assert changes == SiteChanges({"routes/virtr-corrected/teach_path.csv": b"0,0\n"}, ())
+    (scratch_run := tmp_path / "gone").mkdir()  # a scratch site whose run folder went away
+    (scratch_run / "recon").mkdir()
+    (scratch_run / "recon" / "cloud.ply").write_bytes((site / "recon" / "cloud.ply").read_bytes())
+    (scratch_run / "truth").mkdir()
+    (scratch_run / "truth" / "world.json").write_text('{"a": 1}')
+    assert site_changes(scratch_run, m) == SiteChanges({}, ())
+
+
 def test_node_cache_fetches_once_checks_hash_and_cleans_up(tmp_path) -> None:
     site = _site(tmp_path)
     m = SiteHasher().manifest(site)

@@ -78,7 +78,17 @@ def run_correct_cmd(args: argparse.Namespace) -> int:
         print(
             f"  {d['from_m']:6.1f}-{d['to_m']:6.1f} m: lateral {100 * d['lateral_shift_m']:+6.1f} "
             f"cm (max {100 * d['lateral_shift_max_m']:5.1f}), along "
-            f"{100 * d['along_shift_m']:+6.1f} cm, scale {100 * d['scale_minus_1']:+5.2f} %"
+            f"{100 * d['along_shift_m']:+6.1f} cm, scale {100 * d['scale_minus_1']:+5.2f} %, "
+            f"nearest structure {d['structure_distance_max_m']:.0f} m"
+            + ("  INTERPOLATED" if d["interpolated"] else "")
+        )
+    gap = f["interpolated"]
+    if gap["stretches_m"]:
+        where = ", ".join(f"{a:.0f}-{b:.0f} m" for a, b in gap["stretches_m"])
+        print(
+            f"  {gap['length_m']:.0f} m of the route ({where}) saw no structure (walls, kerbs, "
+            f"trunks) within {gap['observed_within_m']:g} m: the correction there is "
+            "interpolated from farther away and may err by more than elsewhere"
         )
     write_summary(
         res.route_dir,

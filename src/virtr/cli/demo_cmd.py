@@ -72,6 +72,7 @@ def run_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     print(
         f"virtr demo: {args.preset}, {args.repeats} repeats each of VirT&R and LT&R"
+        + (" and of VirT&R corrected from VirT&R's first" if args.correct else "")
         + ("" if args.route_length is None else f" over the first {args.route_length:.0f} m")
     )
     report = run_experiment(args.out, cfg, progress=progress_bar)

@@ -47,6 +47,12 @@ def add_experiment_options(
     )
     p.add_argument("--no-ltr", action="store_true", help="skip the LT&R baseline")
     p.add_argument(
+        "--correct",
+        action="store_true",
+        help="also correct the VirT&R route from its first repeat (recorded with --record-map; "
+        "`virtr correct`) and repeat the corrected route: Table II's 'VirT&R corrected'",
+    )
+    p.add_argument(
         "--workers",
         type=bounded_int(1, MAX_WORKERS),
         default=workers,
@@ -122,16 +128,24 @@ def progress_bar(what: str, done: int, total: int, detail: str = "") -> None:
 
 
 def experiment_config(args: argparse.Namespace, presets: tuple[str, ...], repeats: tuple[int, ...]):  # noqa: ANN201
-    """An ExperimentConfig from the shared options."""
+    """An ExperimentConfig from the shared options.
+
+    Raises:
+        InputError: ``--correct`` with ``--no-virtr``.
+    """
     from virtr.core.config import replace_checked
+    from virtr.core.errors import InputError
     from virtr.experiment.runner import ExperimentConfig
     from virtr.repeat.loop import RepeatConfig
 
+    if args.correct and getattr(args, "no_virtr", False):
+        raise InputError("--correct corrects the VirT&R route: drop --no-virtr, or --correct")
     return ExperimentConfig(
         presets=presets,
         repeats=repeats,
         ltr=not args.no_ltr,
         virtual=not getattr(args, "no_virtr", False),
+        corrected=args.correct,
         backend=getattr(args, "backend", "model"),
         error_preset=getattr(args, "error_preset", "ideal"),
         route_length_m=args.route_length,

@@ -16,6 +16,7 @@ from virtr.cli.common import (
     seed_int,
     write_summary,
 )
+from virtr.repeat import RECORD_MAP_VOXEL_M
 
 MAX_CRUISE_MPS = 1.5
 """The MPC's speed bound (VT&R3: |v| <= 1.5 m/s); a cruise above it is refused."""
@@ -132,10 +133,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_record_map_option(p)
     p.add_argument("--no-graph", action="store_true", help="do not append the run to the graph")
     p.set_defaults(func=run_repeat_cmd)
-
-
-RECORD_MAP_VOXEL_M = 0.2
-"""Voxel of ``--record-map``'s metric map, metres (fine enough for a 0.1 m map's fit)."""
 
 
 def add_record_map_option(p: argparse.ArgumentParser) -> None:

@@ -17,7 +17,8 @@ from virtr.cli.common import (
     path_arg,
     require_route_map,
 )
-from virtr.cli.repeat_cmd import MAX_CRUISE_MPS, RECORD_MAP_VOXEL_M, add_record_map_option
+from virtr.cli.repeat_cmd import MAX_CRUISE_MPS, add_record_map_option
+from virtr.repeat import RECORD_MAP_VOXEL_M
 
 _DURATION = bounded_float(0.0, MAX_DURATION_S, "s", lo_open=True)
 _EXTRINSIC = bounded_float(-100.0, 100.0)

@@ -91,6 +91,8 @@ class FieldFit:
         inlier_fraction: share of source points paired within the last gate after the fit.
         horizontal_fraction: share of those pairs whose normal is closer to horizontal than
             to vertical (walls, kerbs, trunks): what observes the field's horizontal part.
+        structure_m: (S, 3) those pairs' source points (metric frame, metres): where the
+            field's horizontal part is observed; elsewhere it is interpolated by the priors.
     """
 
     field: DisplacementField
@@ -98,6 +100,7 @@ class FieldFit:
     residual_rms_m: float = float("nan")
     inlier_fraction: float = float("nan")
     horizontal_fraction: float = float("nan")
+    structure_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 def _pairs(
@@ -202,7 +205,8 @@ def fit_field(
     ok, n, r = _pairs(tree, nrm, tgt, moved, cfg.gates_m[-1])
     u = r / cfg.residual_sigma_m
     w = 1.0 / (1.0 + (u / cfg.cauchy_scale) ** 2)
-    horizontal = float(np.mean(np.abs(n[:, 2]) < np.sqrt(0.5))) if len(ok) else 0.0
+    on_structure = np.abs(n[:, 2]) < np.sqrt(0.5)
+    horizontal = float(np.mean(on_structure)) if len(ok) else 0.0
     if horizontal < cfg.min_horizontal_fraction:
         raise DataError(
             f"only {100 * horizontal:.1f} % of the paired points lie on structure (walls, kerbs, "
@@ -216,4 +220,5 @@ def fit_field(
         float(np.sqrt(np.sum(w * r**2) / max(np.sum(w), 1e-12))),
         float(len(ok) / len(src)),
         horizontal,
+        src[ok[on_structure]],
     )

@@ -69,6 +69,11 @@ class CorrectionConfig:
     its teach map (a floor under the repeat's ``map_error_sigma_m``): what the field leaves
     (on the twin's realistic dome and parking maps, the corrected path lay 7-8 cm rms from
     where the taught path truly lies)."""
+    observed_within_m: float = 10.0
+    """A pose whose nearest structure seen by the pass (a pair of the fit on a wall, kerb or
+    trunk) lies farther than this, metres, has its correction interpolated by the field's
+    priors rather than observed; such stretches are flagged (one grid spacing by default:
+    beyond it no node next to the pose is pinned by what is near it)."""
     min_accepted_fraction: float = 0.5
     """Fewest of the run's scans with an accepted localization (the rigid alignment's data)."""
     association: AssociationConfig = field(
@@ -79,7 +84,7 @@ class CorrectionConfig:
     def __post_init__(self) -> None:
         if not self.map_error_sigma_m >= 0:
             raise ConfigError("CorrectionConfig.map_error_sigma_m must be >= 0")
-        for name in ("source_voxel_m", "target_voxel_m", "corridor_m"):
+        for name in ("source_voxel_m", "target_voxel_m", "corridor_m", "observed_within_m"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"CorrectionConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.target_normal_neighbours < 3:
@@ -119,12 +124,26 @@ def map_from_odom(T_map_base: np.ndarray, T_odom_base: np.ndarray) -> np.ndarray
     return out
 
 
+AFFINE_SPAN_M = 3.0
+"""Spread of the pass's path (rms, metres) below which :func:`affine_from_pass` holds a
+direction's gradient at zero rather than fitting it: a straight route spans only its own
+direction, and across it the positions' centimetres of noise would set a gradient of tens of
+per cent."""
+
+
 def affine_from_pass(metric_m: np.ndarray, map_m: np.ndarray) -> np.ndarray:
-    """(3, 3) least-squares affine displacement ``M @ [x, y, 1]`` taking (K, 3) metric robot
-    positions to (K, 3) localized ones: the pass's own view of the map's scale and tilt."""
-    X = np.column_stack([metric_m[:, :2], np.ones(len(metric_m))])
-    M, *_ = np.linalg.lstsq(X, map_m - metric_m, rcond=None)
-    return M.T
+    """(3, 3) affine displacement ``M @ [x, y, 1]`` taking (K, 3) metric robot positions to
+    (K, 3) localized ones: the pass's own view of the map's scale and tilt.
+
+    Least squares with a ridge on the gradient: along a direction in which the positions
+    spread by s (rms, metres) the fitted gradient shrinks by ``s^2 / (s^2 + AFFINE_SPAN_M^2)``,
+    so the directions a path does not span (a straight route's across-track) get none.
+    """
+    c = metric_m[:, :2].mean(axis=0)
+    X = np.column_stack([metric_m[:, :2] - c, np.ones(len(metric_m))])
+    ridge = np.diag([AFFINE_SPAN_M**2, AFFINE_SPAN_M**2, 0.0]) * len(X)
+    G = np.linalg.solve(X.T @ X + ridge, X.T @ (map_m - metric_m)).T  # d = G @ [x - c, 1]
+    return np.column_stack([G[:, :2], G[:, 2] - G[:, :2] @ c])
 
 
 def corrected_path(path_map: TeachPath, fld: DisplacementField) -> TeachPath:
@@ -141,14 +160,34 @@ def corrected_path(path_map: TeachPath, fld: DisplacementField) -> TeachPath:
     return TeachPath(path_map.stamps_ns.copy(), out)
 
 
+def structure_distance_m(path_metric: TeachPath, structure_m: np.ndarray) -> np.ndarray:
+    """(N,) horizontal distance from each pose of the corrected path to the nearest of the
+    (S, 3) structure points that observed the field (:attr:`FieldFit.structure_m`, the same
+    metric frame), metres; inf where there are none."""
+    from scipy.spatial import cKDTree
+
+    xy = path_metric.T_map_base[:, :2, 3]
+    if len(structure_m) == 0:
+        return np.full(len(xy), np.inf)
+    return cKDTree(np.asarray(structure_m)[:, :2]).query(xy)[0]
+
+
 def distortion_stretches(
-    path_map: TeachPath, path_metric: TeachPath, fld: DisplacementField
+    path_map: TeachPath,
+    path_metric: TeachPath,
+    fld: DisplacementField,
+    structure_m: np.ndarray | None = None,
+    observed_within_m: float = 10.0,
 ) -> list[dict]:
     """Per :data:`STRETCH_M` of the taught path: how far the correction moved it (lateral +
-    left, along, up; metres, mean and largest) and the field's local scale - 1 there."""
+    left, along, up; metres, mean and largest), the field's local scale - 1 there and, given
+    the fit's structure points, how far the nearest lies (metres, median and largest over
+    the stretch's poses) and whether the correction there is ``interpolated`` (some pose has
+    none within ``observed_within_m``: there the priors, not the scans, set it)."""
     from virtr.core.path import cumulative_arc_length
 
     Tm, Te = path_map.T_map_base, path_metric.T_map_base
+    near = None if structure_m is None else structure_distance_m(path_metric, structure_m)
     s = cumulative_arc_length(Tm[:, :2, 3])
     yaw = np.asarray(se3.yaw_of(Tm))
     d = Tm[:, :3, 3] - Te[:, :3, 3]  # what the field adds at the corrected pose
@@ -161,17 +200,20 @@ def distortion_stretches(
         m = (s >= lo) & (s < lo + STRETCH_M)
         if not m.any():
             continue
-        out.append(
-            {
-                "from_m": round(float(lo), 1),
-                "to_m": round(float(min(lo + STRETCH_M, s[-1])), 1),
-                "lateral_shift_m": round(float(lateral[m].mean()), 4),
-                "lateral_shift_max_m": round(float(np.abs(lateral[m]).max()), 4),
-                "along_shift_m": round(float(along[m].mean()), 4),
-                "vertical_shift_m": round(float(d[m, 2].mean()), 4),
-                "scale_minus_1": round(float(scale[m].mean()), 5),
-            }
-        )
+        row = {
+            "from_m": round(float(lo), 1),
+            "to_m": round(float(min(lo + STRETCH_M, s[-1])), 1),
+            "lateral_shift_m": round(float(lateral[m].mean()), 4),
+            "lateral_shift_max_m": round(float(np.abs(lateral[m]).max()), 4),
+            "along_shift_m": round(float(along[m].mean()), 4),
+            "vertical_shift_m": round(float(d[m, 2].mean()), 4),
+            "scale_minus_1": round(float(scale[m].mean()), 5),
+        }
+        if near is not None:
+            row["structure_distance_m"] = round(float(np.median(near[m])), 2)
+            row["structure_distance_max_m"] = round(float(near[m].max()), 2)
+            row["interpolated"] = bool(near[m].max() > observed_within_m)
+        out.append(row)
     return out
 
 
@@ -232,6 +274,8 @@ def correct_route(
         DataError: no such run, a run without a metric map or that did not complete, a route
             that is not a reconstruction's, or a fit that does not pair up.
     """
+    from virtr.core.path import cumulative_arc_length
+    from virtr.evaluate.runs import weak_stretches_m
     from virtr.graph.cloud import corridor_mask, estimate_normals, voxelize
     from virtr.io.atomic import write_json
     from virtr.io.backup import keep_replaced
@@ -292,7 +336,16 @@ def correct_route(
             "nodes": fit.field.grid.num_nodes,
         },
         "path_moved_m": {"median": float(np.median(moved)), "max": float(moved.max())},
-        "distortion": distortion_stretches(path_map, path_metric, fit.field),
+        "distortion": distortion_stretches(
+            path_map, path_metric, fit.field, fit.structure_m, cfg.observed_within_m
+        ),
+    }
+    far = structure_distance_m(path_metric, fit.structure_m) > cfg.observed_within_m
+    s_m = cumulative_arc_length(path_map.T_map_base[:, :2, 3])
+    figures["interpolated"] = {  # where no structure the pass saw pins the correction
+        "observed_within_m": cfg.observed_within_m,
+        "length_m": round(float(np.sum(np.diff(s_m)[far[1:]])), 1),
+        "stretches_m": [list(r) for r in weak_stretches_m(far.astype(int), s_m)],
     }
     provenance = {
         "created_by": "virtr.correct.correct_route",

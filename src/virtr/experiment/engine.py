@@ -43,6 +43,9 @@ class Job:
         route: for a repeat, the route it repeats; None for a stage.
         run_id: for a repeat, its run id (``repeat-NNN``); None for a stage.
         distance_m: the distance the job is expected to drive (a repeat: the route), m.
+        reads: run folders (``<route>/<run-id>``, under the site's ``runs/``) a stage reads;
+            an engine whose workers do not share the driver's folder ships them with the site
+            (a site's runs are otherwise the driver's alone).
     """
 
     key: str
@@ -52,6 +55,7 @@ class Job:
     route: str | None = None
     run_id: str | None = None
     distance_m: float = 0.0
+    reads: tuple[str, ...] = ()
 
     @property
     def is_repeat(self) -> bool:

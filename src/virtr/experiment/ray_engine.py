@@ -203,9 +203,10 @@ class RayEngine:
             raise ConfigError(f"no Ray node has a CPU and memory to run on ({nodes})")
         return cpus, memory
 
-    def _manifest(self, site: Path) -> tuple[Manifest, dict[str, Any]]:
-        """The site's manifest and an object reference per hash (each put once)."""
-        manifest = self._hasher.manifest(site)
+    def _manifest(self, site: Path, runs: set[str]) -> tuple[Manifest, dict[str, Any]]:
+        """The site's manifest (with the run folders ``runs``) and an object reference per hash
+        (each put once)."""
+        manifest = self._hasher.manifest(site, sorted(runs))
         for rel, sha in manifest.items():
             if sha not in self._refs:
                 self._refs[sha] = self._ray.put((site / rel).read_bytes())
@@ -216,9 +217,12 @@ class RayEngine:
         ray = self._ray
         pending: dict[Any, Job] = {}
         sites: dict[Path, tuple[Manifest, dict[str, Any]]] = {}
+        reads: dict[Path, set[str]] = {}
+        for job in jobs:
+            reads.setdefault(job.site, set()).update(job.reads)
         for job in jobs:
             if job.site not in sites:
-                sites[job.site] = self._manifest(job.site)
+                sites[job.site] = self._manifest(job.site, reads[job.site])
             task = self._repeat if job.is_repeat else self._stage
             pending[task.remote(job, *sites[job.site])] = job
         try:

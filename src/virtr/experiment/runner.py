@@ -7,8 +7,11 @@ For each preset, in ``OUT/<preset>/`` (a site folder):
 3. virtual teach: the waypoint pilot over the RECONSTRUCTION, driving beside the markings
    (route ``virtr``), then its teach map from the reconstruction cloud;
 4. LT&R teach: the route driven by LiDAR in the true world (route ``ltr``), the baseline;
-5. repeats of both on repeat days (moved cars, pedestrians);
-6. evaluation: Table I / II, plots, one HTML report in ``OUT/evaluation``.
+5. with ``corrected``, a map-correcting experience (:mod:`virtr.correct`): the VirT&R route's
+   first repeat records its metric map (``first_pass``), the route is corrected from it
+   (``correction``: route ``virtr-corrected``) and repeated like the others;
+6. repeats of every route on repeat days (moved cars, pedestrians);
+7. evaluation: Table I / II, plots, one HTML report in ``OUT/evaluation``.
 
 Stages and repeats run on an engine (:mod:`virtr.experiment.engine`): ``local`` (stages here,
 repeats in parallel worker processes) or ``ray`` (each one a Ray task); with the same seeds
@@ -37,10 +40,16 @@ from virtr.core.config import config_to_dict
 from virtr.core.errors import ConfigError, DataError, VirtrError
 from virtr.experiment.engine import Engine, Job, Outcome, StageProgress
 from virtr.io.atomic import write_json
+from virtr.repeat import RECORD_MAP_VOXEL_M
 from virtr.repeat.loop import RepeatConfig
 
 VIRTUAL_ROUTE = "virtr"
 LTR_ROUTE = "ltr"
+CORRECTED_ROUTE = "virtr-corrected"
+FIRST_PASS_RUN = "repeat-001"
+"""The VirT&R repeat that records the metric map the route is corrected from (the first of
+the route's repeats, with its seed: the corrected route's repeats are then paired with the
+others')."""
 FAILED = "_failed"
 """Key of ``experiment.json`` that holds what failed and why."""
 
@@ -66,6 +75,9 @@ class ExperimentConfig:
     virtual: bool = True
     """Reconstruct, teach and repeat VirT&R (False: only the LT&R baseline, e.g. to run a
     baseline's repeats on another machine)."""
+    corrected: bool = False
+    """Also correct the VirT&R route from its first repeat and repeat the corrected route
+    (``virtr repeat --record-map`` then ``virtr correct``: Table II's ``VirT&R corrected``)."""
     backend: str = "model"
     """Reconstruction backend: ``model`` (fast error model), ``sfm`` or ``mvs``."""
     error_preset: str = "ideal"
@@ -103,6 +115,8 @@ class ExperimentConfig:
             raise ConfigError("workers must be >= 1")
         if not (self.virtual or self.ltr):
             raise ConfigError("nothing to run: keep VirT&R (virtual) or LT&R (ltr), or both")
+        if self.corrected and not self.virtual:
+            raise ConfigError("corrected corrects the VirT&R route: keep VirT&R (virtual)")
         if self.backend not in ("model", "sfm", "mvs"):
             raise ConfigError(f"backend must be model, sfm or mvs, got {self.backend!r}")
         if self.error_preset not in ("ideal", "photogrammetry", "nerf"):
@@ -213,6 +227,21 @@ def _ltr_teach(site: Path, cfg: ExperimentConfig) -> dict:
     return teach_route_lidar(site, LTR_ROUTE, _route_xy(site, cfg), lcfg).figures
 
 
+def _correction(site: Path) -> dict:
+    """The VirT&R route corrected from its first pass (route :data:`CORRECTED_ROUTE`; the
+    first pass is stage ``first_pass``: the route's repeat :data:`FIRST_PASS_RUN`, recording
+    its metric map)."""
+    from virtr.correct.route import correct_route
+
+    res = correct_route(site, VIRTUAL_ROUTE, FIRST_PASS_RUN, CORRECTED_ROUTE, overwrite=True)
+    return res.figures
+
+
+def _repeat_config(cfg: ExperimentConfig, k: int) -> RepeatConfig:
+    """The options of a route's repeat ``k`` (0-based): the experiment's, seed ``seed + 1 + k``."""
+    return dataclasses.replace(cfg.repeat, seed=cfg.seed + 1 + k)
+
+
 def _one_repeat(site: str | Path, route: str, run_id: str, rcfg: RepeatConfig) -> dict:
     """One repeat (in whichever worker the engine chose); returns its summary."""
     from virtr.repeat.loop import run_repeat
@@ -224,10 +253,16 @@ _NEEDS = {
     "reconstruction": ("world",),
     "virtual_teach": ("world", "reconstruction"),
     "ltr_teach": ("world",),
+    "first_pass": ("world", "reconstruction", "virtual_teach"),
+    "correction": ("world", "reconstruction", "virtual_teach", "first_pass"),
 }
 """The stages each stage builds on (a failed one skips those after it)."""
-_ROUTE_STAGE = {VIRTUAL_ROUTE: "virtual_teach", LTR_ROUTE: "ltr_teach"}
-STAGES = ("world", "reconstruction", "virtual_teach", "ltr_teach")
+_ROUTE_STAGE = {
+    VIRTUAL_ROUTE: "virtual_teach",
+    LTR_ROUTE: "ltr_teach",
+    CORRECTED_ROUTE: "correction",
+}
+STAGES = ("world", "reconstruction", "virtual_teach", "ltr_teach", "first_pass", "correction")
 """The stages in the order they run."""
 
 
@@ -261,6 +296,16 @@ class SitePlan:
         st = self.state.done
         if name not in self.stages or name in st or any(d not in st for d in _NEEDS.get(name, ())):
             return None
+        if name == "first_pass":  # a repeat: on Ray its run folder and graph rows come back
+            rc = dataclasses.replace(
+                _repeat_config(self.cfg, 0), record_map_voxel_m=RECORD_MAP_VOXEL_M
+            )
+            args = (VIRTUAL_ROUTE, FIRST_PASS_RUN, rc)
+            length_m = float(st.get("world", {}).get("route_length_m", 0.0))
+            return Job(name, self.site, _one_repeat, args, VIRTUAL_ROUTE, FIRST_PASS_RUN, length_m)
+        if name == "correction":  # reads the first pass's run folder
+            first = f"{VIRTUAL_ROUTE}/{FIRST_PASS_RUN}"
+            return Job(name, self.site, _correction, (), reads=(first,))
         fn, args = {
             "world": (_world, (self.preset, self.cfg)),
             "reconstruction": (_reconstruct, (self.cfg,)),
@@ -281,7 +326,7 @@ class SitePlan:
             for k in range(self.repeats):
                 run_id = f"repeat-{k + 1:03d}"
                 if not (self.site / "runs" / route / run_id / "summary.json").is_file():
-                    rc = dataclasses.replace(self.cfg.repeat, seed=self.cfg.seed + 1 + k)
+                    rc = _repeat_config(self.cfg, k)
                     key = f"{route}/{run_id}"
                     jobs.append(
                         Job(
@@ -329,7 +374,11 @@ def run_plans(plans: Sequence[SitePlan], engine: Engine, progress: Progress = _n
 
 def experiment_routes(cfg: ExperimentConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The routes an experiment repeats and the stages it runs (in :data:`STAGES` order)."""
-    routes = ((VIRTUAL_ROUTE,) if cfg.virtual else ()) + ((LTR_ROUTE,) if cfg.ltr else ())
+    routes = (
+        ((VIRTUAL_ROUTE,) if cfg.virtual else ())
+        + ((LTR_ROUTE,) if cfg.ltr else ())
+        + ((CORRECTED_ROUTE,) if cfg.corrected else ())
+    )
     needed = {"world"} | {s for r in routes for s in (_ROUTE_STAGE[r], *_NEEDS[_ROUTE_STAGE[r]])}
     return routes, tuple(s for s in STAGES if s in needed)
 

@@ -21,7 +21,7 @@ import os
 import shutil
 import tempfile
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,21 +55,30 @@ class SiteHasher:
     def __init__(self) -> None:
         self._known: dict[tuple[str, int, int], str] = {}
 
-    def manifest(self, site: Path) -> Manifest:
-        """The site's manifest (files a job may read; see :func:`_skipped`)."""
+    def manifest(self, site: Path, runs: Iterable[str] = ()) -> Manifest:
+        """The site's manifest (files a job may read; see :func:`_skipped`), with the files of
+        the run folders ``runs`` (``<route>/<run-id>``: what a stage reads of them)."""
         out: Manifest = {}
         if not site.is_dir():
             return out
         for p in sorted(site.rglob("*")):
             rel = p.relative_to(site)
-            if not p.is_file() or p.is_symlink() or _skipped(rel):
-                continue
-            st = p.stat()
-            key = (str(p), st.st_size, st.st_mtime_ns)
-            if key not in self._known:
-                self._known[key] = sha256_file(p)
-            out[rel.as_posix()] = self._known[key]
+            if p.is_file() and not p.is_symlink() and not _skipped(rel):
+                out[rel.as_posix()] = self._hash(p)
+        for run in runs:
+            folder = site / "runs" / run
+            for p in sorted(folder.rglob("*")) if folder.is_dir() else ():
+                rel = p.relative_to(site)
+                if p.is_file() and not p.is_symlink() and not _skipped(Path(*rel.parts[1:])):
+                    out[rel.as_posix()] = self._hash(p)
         return out
+
+    def _hash(self, p: Path) -> str:
+        st = p.stat()
+        key = (str(p), st.st_size, st.st_mtime_ns)
+        if key not in self._known:
+            self._known[key] = sha256_file(p)
+        return self._known[key]
 
 
 def default_cache_root() -> Path:
@@ -153,10 +162,12 @@ class SiteChanges:
 
 
 def site_changes(site: Path, before: Manifest) -> SiteChanges:
-    """The files a job added, changed or deleted in ``site`` against ``before``."""
+    """The files a job added, changed or deleted in ``site`` against ``before`` (the run
+    folders shipped with a stage are its inputs: never returned, never deleted)."""
     now = SiteHasher().manifest(site)
     files = {rel: (site / rel).read_bytes() for rel, sha in now.items() if before.get(rel) != sha}
-    return SiteChanges(files, tuple(sorted(set(before) - set(now))))
+    gone = (rel for rel in set(before) - set(now) if not _skipped(Path(rel)))
+    return SiteChanges(files, tuple(sorted(gone)))
 
 
 def apply_changes(site: Path, changes: SiteChanges) -> None:
