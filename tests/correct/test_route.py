@@ -86,6 +86,12 @@ def test_the_corrected_route_lies_where_the_taught_path_truly_is(first_pass, cap
         assert g.metadata["map_error_sigma_m"] == pytest.approx(0.10)
     summary = json.loads((site / "routes" / "rc" / "summary.json").read_text())
     assert summary["command"] == "correct"
+    assert main(["route", "show", "--site", str(site), "--route", "rc"]) == 0
+    shown = json.loads(capsys.readouterr().out)["correction"]
+    assert shown["corrected_from"] == {"route": "r", "run": run_id}
+    assert shown["interpolated"]["stretches_m"] == [] and shown["residual_rms_m"] < 0.1
+    assert main(["route", "show", "--site", str(site), "--route", "r"]) == 0
+    assert json.loads(capsys.readouterr().out)["correction"] is None
 
 
 def test_a_repeat_of_the_corrected_route_starts_on_and_follows_it(first_pass) -> None:

@@ -211,6 +211,10 @@ def run_route_show(args: argparse.Namespace) -> int:
     from virtr.forecast.outputs import forecast_status
 
     info["forecast"] = forecast_status(site, args.route)  # dict, or "not run"
+    from virtr.correct.route import correction_status
+    from virtr.teach.pilot import route_dir
+
+    info["correction"] = correction_status(route_dir(site, args.route))  # None: not corrected
     print(json.dumps(info, indent=2, default=str))
     return 0
 

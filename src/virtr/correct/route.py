@@ -413,3 +413,30 @@ def load_correction(route_dir_: str | os.PathLike[str]) -> dict:
         raise DataError(f"{f} is not a correction ({d.get('format')!r})")
     d["field"] = DisplacementField.from_dict(d["field"])
     return d
+
+
+def correction_status(route_dir_: str | os.PathLike[str]) -> dict | None:
+    """What ``virtr route show`` says of a corrected route: where it was corrected from, how
+    far the path moved, the fit's residual and the stretches whose correction is interpolated
+    (``correction.json`` without its field); None for a route ``virtr correct`` did not make.
+
+    Raises:
+        DataError: a ``correction.json`` that is not one.
+    """
+    f = Path(route_dir_) / CORRECTION_FILE
+    if not f.is_file():
+        return None
+    try:
+        d = json.loads(f.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DataError(f"{f} is unreadable ({exc}); correct the route again") from None
+    if not isinstance(d, dict) or d.get("format") != CORRECTION_FORMAT:
+        raise DataError(f"{f} is not a correction; correct the route again")
+    fit = d.get("fit", {})
+    return {
+        "corrected_from": d.get("corrected_from"),
+        "path_moved_m": d.get("path_moved_m"),
+        "residual_rms_m": fit.get("residual_rms_m"),
+        "horizontal_fraction": fit.get("horizontal_fraction"),
+        "interpolated": d.get("interpolated"),
+    }
