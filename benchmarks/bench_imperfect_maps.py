@@ -137,7 +137,7 @@ def main() -> None:
                         lines.append(f"{preset:8s} {model:9s} corrected  NOT corrected: {txt}")
                         print(lines[-1], flush=True)
                         continue
-                    print(txt.splitlines()[0], flush=True)
+                    print(txt, flush=True)  # per 25 m: shift, scale, nearest structure
                     _, s = repeat(site, "default-corrected", "--seed", "1", *extra)
                 else:
                     _, s = repeat(site, "default", "--localization", mode, *extra)
