@@ -2,8 +2,10 @@
 
 World with ground markings -> ``model`` reconstruction (error preset ``photogrammetry``, the
 measured errors of virtr's SfM + MVS) -> virtual teach beside the markings + teach map -> LT&R
-teach by LiDAR -> 2 repeats of each on a repeat day -> Table II and an HTML report. Rerunning
-it resumes (finished stages are kept); ``--fresh`` starts over.
+teach by LiDAR -> the map-correcting experience (VirT&R's first repeat records its metric map,
+``virtr correct`` re-teaches the route in it; ``--no-correct`` skips it) -> 2 repeats of each
+route on a repeat day -> Table II and an HTML report. Rerunning it resumes (finished stages are
+kept); ``--fresh`` starts over.
 """
 
 from __future__ import annotations
@@ -28,13 +30,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``demo`` to the top-level parser."""
     p = sub.add_parser(
         "demo",
-        help="the built-in demo: a reduced VirT&R vs LT&R experiment on one preset (~10 min)",
+        help="the built-in demo: a reduced VirT&R vs LT&R experiment on one preset (~5 min)",
         description=(
             "A reduced version of the paper's experiment on PRESET: ground-truth world with "
             "markings, modelled reconstruction, virtual teach over it beside the markings, "
-            "teach map, LT&R teach by LiDAR in the true world, then REPEATS closed-loop repeats "
-            "of each in the twin on a repeat day (moved cars, pedestrians). Prints the Table "
-            "II-style table and the path of OUT/evaluation/report.html."
+            "teach map, LT&R teach by LiDAR in the true world, the VirT&R route corrected from "
+            "its first repeat's metric map (--no-correct skips it), then REPEATS closed-loop "
+            "repeats of each in the twin on a repeat day (moved cars, pedestrians). Prints the "
+            "Table II-style table and the path of OUT/evaluation/report.html."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -51,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="delete OUT first instead of resuming (only an earlier demo's or experiment's OUT)",
     )
     add_experiment_options(
-        p, repeats=2, workers=2, route_length=150.0, error_preset="photogrammetry"
+        p, repeats=2, workers=2, route_length=150.0, error_preset="photogrammetry", correct=True
     )
     p.set_defaults(func=run_demo)
 
@@ -72,7 +75,7 @@ def run_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     print(
         f"virtr demo: {args.preset}, {args.repeats} repeats each of VirT&R and LT&R"
-        + (" and of VirT&R corrected from VirT&R's first" if args.correct else "")
+        + (", and of VirT&R corrected from VirT&R's first" if args.correct else "")
         + ("" if args.route_length is None else f" over the first {args.route_length:.0f} m")
     )
     report = run_experiment(args.out, cfg, progress=progress_bar)

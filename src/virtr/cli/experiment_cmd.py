@@ -25,6 +25,7 @@ def add_experiment_options(
     workers: int,
     route_length: float | None = None,
     error_preset: str = "ideal",
+    correct: bool = False,
 ) -> None:
     """Options shared by ``experiment`` and ``demo``."""
     p.add_argument(
@@ -48,7 +49,8 @@ def add_experiment_options(
     p.add_argument("--no-ltr", action="store_true", help="skip the LT&R baseline")
     p.add_argument(
         "--correct",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=correct,
         help="also correct the VirT&R route from its first repeat (recorded with --record-map; "
         "`virtr correct`) and repeat the corrected route: Table II's 'VirT&R corrected'",
     )
