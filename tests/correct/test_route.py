@@ -206,7 +206,7 @@ def test_stretches_far_from_any_structure_are_flagged_as_interpolated() -> None:
     assert near[0] == pytest.approx(np.hypot(30.0, 4.0), abs=1e-9)
     grid = FieldGrid.covering(T[:, :2, 3], 10.0, 20.0)
     identity = DisplacementField(grid, np.zeros((grid.num_nodes, 3)))
-    rows = distortion_stretches(path, path, identity, wall, observed_within_m=10.0)
+    rows = distortion_stretches(path, path, identity, near, observed_within_m=10.0)
     assert [r["interpolated"] for r in rows] == [True, False, False]
     assert rows[0]["structure_distance_max_m"] == pytest.approx(30.27, abs=0.01)
     assert rows[1]["structure_distance_max_m"] == pytest.approx(np.hypot(5.0, 4.0), abs=0.01)

@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``demo`` to the top-level parser."""
     p = sub.add_parser(
         "demo",
-        help="the built-in demo: a reduced VirT&R vs LT&R experiment on one preset (~5 min)",
+        help="the built-in demo: a reduced VirT&R vs LT&R experiment on one preset (~6 min)",
         description=(
             "A reduced version of the paper's experiment on PRESET: ground-truth world with "
             "markings, modelled reconstruction, virtual teach over it beside the markings, "

@@ -176,18 +176,19 @@ def distortion_stretches(
     path_map: TeachPath,
     path_metric: TeachPath,
     fld: DisplacementField,
-    structure_m: np.ndarray | None = None,
+    near_m: np.ndarray | None = None,
     observed_within_m: float = 10.0,
 ) -> list[dict]:
     """Per :data:`STRETCH_M` of the taught path: how far the correction moved it (lateral +
     left, along, up; metres, mean and largest), the field's local scale - 1 there and, given
-    the fit's structure points, how far the nearest lies (metres, median and largest over
-    the stretch's poses) and whether the correction there is ``interpolated`` (some pose has
-    none within ``observed_within_m``: there the priors, not the scans, set it)."""
+    each pose's (N,) distance to the nearest structure (:func:`structure_distance_m`), its
+    median and largest over the stretch (metres) and whether the correction there is
+    ``interpolated`` (some pose has none within ``observed_within_m``: there the priors, not
+    the scans, set it)."""
     from virtr.core.path import cumulative_arc_length
 
     Tm, Te = path_map.T_map_base, path_metric.T_map_base
-    near = None if structure_m is None else structure_distance_m(path_metric, structure_m)
+    near = None if near_m is None else np.asarray(near_m, dtype=np.float64)
     s = cumulative_arc_length(Tm[:, :2, 3])
     yaw = np.asarray(se3.yaw_of(Tm))
     d = Tm[:, :3, 3] - Te[:, :3, 3]  # what the field adds at the corrected pose
@@ -336,11 +337,12 @@ def correct_route(
             "nodes": fit.field.grid.num_nodes,
         },
         "path_moved_m": {"median": float(np.median(moved)), "max": float(moved.max())},
-        "distortion": distortion_stretches(
-            path_map, path_metric, fit.field, fit.structure_m, cfg.observed_within_m
-        ),
     }
-    far = structure_distance_m(path_metric, fit.structure_m) > cfg.observed_within_m
+    near = structure_distance_m(path_metric, fit.structure_m)
+    figures["distortion"] = distortion_stretches(
+        path_map, path_metric, fit.field, near, cfg.observed_within_m
+    )
+    far = near > cfg.observed_within_m
     s_m = cumulative_arc_length(path_map.T_map_base[:, :2, 3])
     figures["interpolated"] = {  # where no structure the pass saw pins the correction
         "observed_within_m": cfg.observed_within_m,
