@@ -92,6 +92,14 @@ def test_the_corrected_route_lies_where_the_taught_path_truly_is(first_pass, cap
     assert shown["interpolated"]["stretches_m"] == [] and shown["residual_rms_m"] < 0.1
     assert main(["route", "show", "--site", str(site), "--route", "r"]) == 0
     assert json.loads(capsys.readouterr().out)["correction"] is None
+    from virtr.correct.route import correction_status
+
+    broken = site / "broken-route"
+    broken.mkdir()
+    (broken / "correction.json").write_text("{not json")
+    assert "correct the route again" in correction_status(broken)["unreadable"]
+    (broken / "correction.json").write_text('{"format": "other"}')
+    assert "is not a correction" in correction_status(broken)["unreadable"]
 
 
 def test_a_repeat_of_the_corrected_route_starts_on_and_follows_it(first_pass) -> None:

@@ -420,10 +420,9 @@ def load_correction(route_dir_: str | os.PathLike[str]) -> dict:
 def correction_status(route_dir_: str | os.PathLike[str]) -> dict | None:
     """What ``virtr route show`` says of a corrected route: where it was corrected from, how
     far the path moved, the fit's residual and the stretches whose correction is interpolated
-    (``correction.json`` without its field); None for a route ``virtr correct`` did not make.
-
-    Raises:
-        DataError: a ``correction.json`` that is not one.
+    (``correction.json`` without its field); None for a route ``virtr correct`` did not make;
+    ``{"unreadable": why}`` for a ``correction.json`` that cannot be read as one (the rest of
+    what ``route show`` says still holds).
     """
     f = Path(route_dir_) / CORRECTION_FILE
     if not f.is_file():
@@ -431,9 +430,9 @@ def correction_status(route_dir_: str | os.PathLike[str]) -> dict | None:
     try:
         d = json.loads(f.read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise DataError(f"{f} is unreadable ({exc}); correct the route again") from None
+        return {"unreadable": f"{f}: {exc}; correct the route again (virtr correct --overwrite)"}
     if not isinstance(d, dict) or d.get("format") != CORRECTION_FORMAT:
-        raise DataError(f"{f} is not a correction; correct the route again")
+        return {"unreadable": f"{f} is not a correction; correct the route again"}
     fit = d.get("fit", {})
     return {
         "corrected_from": d.get("corrected_from"),
