@@ -226,3 +226,30 @@ def test_paper_subset_keeps_the_papers_repeats_and_order() -> None:
     assert paper_subset(["grassy", "campus"]) == (("campus", "grassy"), (10, 5))
     with pytest.raises(InputError, match="twice"):
         paper_subset(["dome", "dome"])
+
+
+def test_a_refused_virtual_teach_says_how_to_force_it(tmp_path: Path, monkeypatch) -> None:
+    """The drivability check's refusal names the experiment's own flag, and --force-teach
+    reaches the teach."""
+    import virtr.teach.pilot as pilot
+    from virtr.cli.experiment_cmd import experiment_config
+    from virtr.cli.main import build_parser
+    from virtr.experiment import runner
+    from virtr.teach.pilot import NotDrivableError
+
+    forced = []
+
+    def refuse(*_args, force: bool = False, **_kw):
+        forced.append(force)
+        raise NotDrivableError("route 'virtr' cannot be driven over the reconstruction")
+
+    monkeypatch.setattr(pilot, "teach_route", refuse)
+    monkeypatch.setattr(runner, "_route_xy", lambda *_a: None)
+    with pytest.raises(NotDrivableError, match="--force-teach"):
+        runner._virtual_teach(tmp_path, ExperimentConfig())
+    args = build_parser().parse_args(["experiment", "--out", str(tmp_path), "--force-teach"])
+    cfg = experiment_config(args, ("parking",), (1,))
+    assert cfg.teach_force
+    with pytest.raises(NotDrivableError):
+        runner._virtual_teach(tmp_path, cfg)
+    assert forced == [False, True]

@@ -47,6 +47,7 @@ def add_experiment_options(
         help="teach only the first metres of each default route (None: all of it)",
     )
     p.add_argument("--no-ltr", action="store_true", help="skip the LT&R baseline")
+    add_force_teach_option(p)
     p.add_argument(
         "--correct",
         action=argparse.BooleanOptionalAction,
@@ -62,6 +63,16 @@ def add_experiment_options(
     )
     p.add_argument("--lidar", default="os1-128", help="LiDAR model preset of teach and repeat")
     p.add_argument("--seed", type=int, default=0, help="seed of worlds, pilot and repeats")
+
+
+def add_force_teach_option(p: argparse.ArgumentParser) -> None:
+    """``--force-teach`` (``experiment``, ``demo`` and ``sweep``)."""
+    p.add_argument(
+        "--force-teach",
+        action="store_true",
+        help="teach over maps the drivability check refuses (noise that looks like slope or "
+        "obstacles; `virtr teach --force`) instead of counting the teach as failed",
+    )
 
 
 def add_engine_options(p: argparse.ArgumentParser) -> None:
@@ -148,6 +159,7 @@ def experiment_config(args: argparse.Namespace, presets: tuple[str, ...], repeat
         ltr=not args.no_ltr,
         virtual=not getattr(args, "no_virtr", False),
         corrected=args.correct,
+        teach_force=args.force_teach,
         backend=getattr(args, "backend", "model"),
         error_preset=getattr(args, "error_preset", "ideal"),
         route_length_m=args.route_length,

@@ -30,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         MAX_WORKERS,
         ROUTE_LENGTH,
         add_engine_options,
+        add_force_teach_option,
     )
 
     p = sub.add_parser(
@@ -87,12 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--threshold-axis", default=None, help="axis of the threshold surface (default: longest)"
     )
     p.add_argument("--no-ltr", action="store_true", help="skip the LT&R baseline")
-    p.add_argument(
-        "--force-teach",
-        action="store_true",
-        help="teach over maps the drivability check refuses (noise that looks like slope or "
-        "obstacles) instead of counting them as failed points",
-    )
+    add_force_teach_option(p)
     p.add_argument("--lidar", default="os1-128", help="LiDAR model preset of teach and repeat")
     p.add_argument("--seed", type=int, default=0, help="seed of world, maps, pilot and repeats")
     p.add_argument(

@@ -205,16 +205,21 @@ def _reconstruct(site: Path, cfg: ExperimentConfig) -> dict:
 
 
 def _virtual_teach(site: Path, cfg: ExperimentConfig) -> dict:
-    from virtr.teach.pilot import PilotConfig, teach_route
+    from virtr.teach.pilot import NotDrivableError, PilotConfig, teach_route
     from virtr.teach.route_map import build_route_map
 
-    res = teach_route(
-        site,
-        VIRTUAL_ROUTE,
-        _route_xy(site, cfg),
-        PilotConfig(marker_offset_m=cfg.marker_offset_m, seed=cfg.seed),
-        force=cfg.teach_force,
-    )
+    try:
+        res = teach_route(
+            site,
+            VIRTUAL_ROUTE,
+            _route_xy(site, cfg),
+            PilotConfig(marker_offset_m=cfg.marker_offset_m, seed=cfg.seed),
+            force=cfg.teach_force,
+        )
+    except NotDrivableError as e:  # say how to force it here
+        raise NotDrivableError(
+            f"{e}\n(in `virtr experiment`, `demo` or `sweep`: --force-teach)"
+        ) from None
     report = build_route_map(site, VIRTUAL_ROUTE)
     return {**res.figures, "teach_map": report.to_dict()}
 

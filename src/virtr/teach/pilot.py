@@ -114,6 +114,11 @@ class TeachResult:
     files: dict
 
 
+class NotDrivableError(InputError):
+    """The planned route fails the drivability check on the reconstruction (``force`` teaches
+    it anyway)."""
+
+
 def wander_profile(s_m: np.ndarray, sigma_m: float, length_m: float, seed: int) -> np.ndarray:
     """(N,) seeded smooth lateral wander at arc lengths ``s_m``: Gaussian-filtered white noise
     with correlation length ``length_m``, zero at the start (ramped over ``length_m``), scaled
@@ -338,7 +343,7 @@ def teach_route(
     planned_check = check_route(planned, hf, cov, tcfg)
     warnings = [f"planned route: {m}" for m in planned_check.messages()]
     if not planned_check.drivable and not force:
-        raise InputError(
+        raise NotDrivableError(
             f"route {route_name!r} cannot be driven over the reconstruction:\n  "
             + "\n  ".join(planned_check.blocking_messages())
             + "\nmove the waypoints, or teach it anyway with `virtr teach --force`"
