@@ -253,3 +253,15 @@ def test_a_refused_virtual_teach_says_how_to_force_it(tmp_path: Path, monkeypatc
     with pytest.raises(NotDrivableError):
         runner._virtual_teach(tmp_path, cfg)
     assert forced == [False, True]
+
+
+def test_a_forced_teach_that_stopped_short_is_noted(tmp_path: Path) -> None:
+    from virtr.experiment.runner import SitePlan, _partial_teach_notes
+
+    plan = SitePlan(tmp_path / "dome", "dome", ExperimentConfig(), repeats=1)
+    plan.state.mark("world", {"route_length_m": 150.0})
+    plan.state.mark("virtual_teach", {"completed": True, "length_m": 149.0})
+    assert _partial_teach_notes(plan) == []
+    plan.state.mark("virtual_teach", {"completed": False, "length_m": 34.0})
+    (note,) = _partial_teach_notes(plan)
+    assert "stopped after 34 m of the 150 m route" in note

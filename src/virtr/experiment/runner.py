@@ -421,11 +421,26 @@ def run_experiment(
             except VirtrError as e:  # e.g. every repeat of the route failed
                 plan.state.fail(f"{route}/evaluation", f"{type(e).__name__}: {e}")
         notes += [f"{plan.preset} {what} FAILED: {why}" for what, why in plan.state.failed.items()]
+        notes += _partial_teach_notes(plan)
     if not evaluations:
         raise DataError(
             "the experiment has nothing to evaluate: " + "; ".join(notes or ["no routes"])
         )
     return write_evaluation(evaluations, out / "evaluation", title="virtr experiment", notes=notes)
+
+
+def _partial_teach_notes(plan: SitePlan) -> list[str]:
+    """A note when the virtual teach stopped short of the route (``--force-teach`` keeps the
+    part it drove): every VirT&R figure is then over that part only."""
+    teach = plan.state.done.get("virtual_teach", {})
+    if teach.get("completed", True):
+        return []
+    route_m = float(plan.state.done.get("world", {}).get("route_length_m", float("nan")))
+    return [
+        f"{plan.preset} virtual teach stopped after {teach.get('length_m', 0.0):.0f} m of the "
+        f"{route_m:.0f} m route (forced over a map its checks refused): the VirT&R routes are "
+        "that part only"
+    ]
 
 
 def _jsonable(d: dict) -> dict:
