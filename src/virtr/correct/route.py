@@ -410,10 +410,25 @@ def load_correction(route_dir_: str | os.PathLike[str]) -> dict:
     f = Path(route_dir_) / CORRECTION_FILE
     if not f.is_file():
         raise DataError(f"{f} does not exist: the route was not made by `virtr correct`")
-    d = json.loads(f.read_text())
-    if d.get("format") != CORRECTION_FORMAT:
-        raise DataError(f"{f} is not a correction ({d.get('format')!r})")
+    d = _read_correction(f)
     d["field"] = DisplacementField.from_dict(d["field"])
+    return d
+
+
+def _read_correction(f: Path) -> dict:
+    """The JSON of a ``correction.json``.
+
+    Raises:
+        DataError: unreadable, or not a correction.
+    """
+    try:
+        d = json.loads(f.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DataError(
+            f"{f}: {exc}; correct the route again (virtr correct --overwrite)"
+        ) from None
+    if not isinstance(d, dict) or d.get("format") != CORRECTION_FORMAT:
+        raise DataError(f"{f} is not a correction; correct the route again")
     return d
 
 
@@ -428,11 +443,9 @@ def correction_status(route_dir_: str | os.PathLike[str]) -> dict | None:
     if not f.is_file():
         return None
     try:
-        d = json.loads(f.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        return {"unreadable": f"{f}: {exc}; correct the route again (virtr correct --overwrite)"}
-    if not isinstance(d, dict) or d.get("format") != CORRECTION_FORMAT:
-        return {"unreadable": f"{f} is not a correction; correct the route again"}
+        d = _read_correction(f)
+    except DataError as exc:
+        return {"unreadable": str(exc)}
     fit = d.get("fit", {})
     return {
         "corrected_from": d.get("corrected_from"),

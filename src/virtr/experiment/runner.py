@@ -306,8 +306,15 @@ class SitePlan:
                 _repeat_config(self.cfg, 0), record_map_voxel_m=RECORD_MAP_VOXEL_M
             )
             args = (VIRTUAL_ROUTE, FIRST_PASS_RUN, rc)
-            length_m = float(st.get("world", {}).get("route_length_m", 0.0))
-            return Job(name, self.site, _one_repeat, args, VIRTUAL_ROUTE, FIRST_PASS_RUN, length_m)
+            return Job(
+                name,
+                self.site,
+                _one_repeat,
+                args,
+                VIRTUAL_ROUTE,
+                FIRST_PASS_RUN,
+                self.route_length_m,
+            )
         if name == "correction":  # reads the first pass's run folder
             first = f"{VIRTUAL_ROUTE}/{FIRST_PASS_RUN}"
             return Job(name, self.site, _correction, (), reads=(first,))
@@ -319,13 +326,18 @@ class SitePlan:
         }[name]
         return Job(name, self.site, fn, args)
 
+    @property
+    def route_length_m(self) -> float:
+        """The route's length as the world stage recorded it, metres (0 before it ran)."""
+        return float(self.state.done.get("world", {}).get("route_length_m", 0.0))
+
     def ready_routes(self) -> list[str]:
         """The routes whose teach stage is done."""
         return [r for r in self.routes if _ROUTE_STAGE[r] in self.state.done]
 
     def repeat_jobs(self) -> list[Job]:
         """The repeats of the taught routes whose run folder is not complete yet."""
-        length_m = float(self.state.done.get("world", {}).get("route_length_m", 0.0))
+        length_m = self.route_length_m
         jobs = []
         for route in self.ready_routes():
             for k in range(self.repeats):
@@ -435,11 +447,10 @@ def _partial_teach_notes(plan: SitePlan) -> list[str]:
     teach = plan.state.done.get("virtual_teach", {})
     if teach.get("completed", True):
         return []
-    route_m = float(plan.state.done.get("world", {}).get("route_length_m", float("nan")))
     return [
         f"{plan.preset} virtual teach stopped after {teach.get('length_m', 0.0):.0f} m of the "
-        f"{route_m:.0f} m route (forced over a map its checks refused): the VirT&R routes are "
-        "that part only"
+        f"{plan.route_length_m:.0f} m route (forced over a map its checks refused): the VirT&R "
+        "routes are that part only"
     ]
 
 
