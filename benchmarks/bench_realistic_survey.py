@@ -31,7 +31,14 @@ sees):
 Bar (issue 12, after camera priors): focal within 0.5 % of the truth, horizontal / vertical
 scale within 0.3 %, cloud median <= 3 cm, p90 <= 10 cm, <= 15 min.
 
-Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--site DIR]``
+Before and after the lens model (2026-12-25, this 2-core machine, idle; seed 0):
+``--camera-model SIMPLE_RADIAL --hold-principal-point`` (the defaults until then): vertical scale
+-1.32 %, a 21 cm bowl at 50 m, cloud 13.7 / 34.0 cm; ``--hold-principal-point`` (OPENCV):
+-0.07 %, 7 cm, 6.5 / 18.2 cm, focal +0.54 %; the defaults (OPENCV, principal point freed with
+the focal length): focal -0.11 %, vertical scale -0.20 %, 1 cm, 3.2 / 8.2 cm, 6.6 min in all.
+
+Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--site DIR]
+[--camera-model M] [--hold-principal-point]``
 """
 
 from __future__ import annotations
@@ -163,10 +170,13 @@ def main() -> None:
     ap.add_argument(
         "--camera-model",
         default=None,
-        help="SfmConfig.camera_model (default: SfmConfig's, SIMPLE_RADIAL)",
+        help="SfmConfig.camera_model (default: SfmConfig's, OPENCV; SIMPLE_RADIAL shows the "
+        "bowl a one-term lens model leaves)",
     )
     ap.add_argument("--refine", choices=("auto", "yes", "no"), default="auto",
                     help="SfmConfig.refine_intrinsics")  # fmt: skip
+    ap.add_argument("--hold-principal-point", action="store_true",
+                    help="SfmConfig.refine_principal_point=False (before it was freed)")  # fmt: skip
     args = ap.parse_args()
 
     from virtr.reconstruct import SfmConfig, run_sfm
@@ -207,6 +217,8 @@ def main() -> None:
             max_image_size_px=960, max_num_features=2048, matcher="spatial",
             spatial_max_neighbors=15, spatial_max_distance_m=40.0, refine_intrinsics=refine,
         )  # fmt: skip
+        if args.hold_principal_point:
+            cfg = dataclasses.replace(cfg, refine_principal_point=False)
         if args.camera_model:
             cfg = dataclasses.replace(cfg, camera_model=args.camera_model)
         r = run_sfm(site, cfg)

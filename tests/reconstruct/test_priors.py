@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from gcp_scene import F, make_scene
+from gcp_scene import F, H, W, make_scene
 
 from virtr.core.errors import ConfigError
 from virtr.reconstruct import SfmConfig
@@ -41,6 +41,21 @@ def test_nadir_survey_holds_the_focal_length_oblique_one_frees_it(tmp_path):
     freed = finish_focal_policy(sc.rec, priors, cfg, focal_refined=False)
     assert freed["action"].startswith("refined in a final bundle adjustment")
     assert abs(freed["cameras"][0]["focal_change_pct"]) < 0.5  # exact data: stays at the truth
+
+
+@pytest.mark.parametrize("free", [True, False])
+def test_the_final_bundle_adjustment_frees_the_principal_point_only_if_asked(tmp_path, free):
+    sc = make_scene(tmp_path, seed=3)
+    apply_sim3(sc.rec, np.linalg.inv(sc.S_model_site))
+    priors = {1: {"source": "sensor_database", "focal_prior_px": F}}
+    cfg = SfmConfig(oblique_angle_deg=1.0, oblique_min_share=0.2, refine_principal_point=free)
+    finish_focal_policy(sc.rec, priors, cfg, focal_refined=False)
+    cam = sc.rec.cameras[1]
+    shift_px = np.hypot(cam.principal_point_x - W / 2, cam.principal_point_y - H / 2)
+    if free:  # moved by the keypoints' 0.3 px noise, kept near the true centre
+        assert 1e-6 < shift_px < 3.0
+    else:
+        assert shift_px == 0.0
 
 
 def test_gps_priors_are_written_in_the_site_frame_with_their_sigma(tmp_path):

@@ -59,3 +59,13 @@ def test_global_mapper_registers_and_georegisters_real_photos(tmp_path):
     assert r.images_registered >= 8, r.summary()
     assert r.alignment == "gps" and r.gps_rms_m < 10.0, r.summary()
     assert set(r.stage_s) == {"extract", "match", "map", "intrinsics", "georegister"}
+
+
+def test_camera_model_is_checked_and_the_cli_offers_the_same_models():
+    from virtr.cli.reconstruct_cmd import CAMERA_MODELS as CLI_MODELS
+    from virtr.reconstruct.config import CAMERA_MODELS
+
+    assert set(CLI_MODELS) == set(CAMERA_MODELS)
+    assert SfmConfig().camera_model == "OPENCV" and SfmConfig().refine_principal_point
+    with pytest.raises(ConfigError, match="camera_model must be one of"):
+        SfmConfig(camera_model="FISHEYE_NOPE")

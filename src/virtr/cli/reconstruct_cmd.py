@@ -10,6 +10,9 @@ from typing import Any
 from virtr.cli.common import bounded_float, non_negative_float, positive_float, write_summary
 
 BACKENDS = ("sfm", "mvs", "nerfstudio", "import", "model")
+CAMERA_MODELS = ("OPENCV", "FULL_OPENCV", "RADIAL", "SIMPLE_RADIAL", "PINHOLE", "SIMPLE_PINHOLE")
+"""``--camera-model`` choices: ``virtr.reconstruct.config.CAMERA_MODELS`` (not imported here: the
+CLI starts without numpy; a test checks that the two agree)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,6 +67,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="calibrated camera for all photos (OpenCV YAML/JSON or COLMAP cameras.txt); "
         "its intrinsics are held",
+    )
+    s.add_argument(
+        "--camera-model",
+        choices=CAMERA_MODELS,
+        default="OPENCV",
+        help="COLMAP camera model SfM refines: OPENCV (radial k1 k2 and tangential p1 p2, "
+        "for drone lenses); SIMPLE_RADIAL has one radial term",
     )
     s.add_argument(
         "--focal-policy",
@@ -262,6 +272,7 @@ def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
         gcp_file=str(args.gcp) if args.gcp else None,
         camera_file=str(args.camera) if args.camera else None,
         focal_policy=args.focal_policy,
+        camera_model=args.camera_model,
         gcp_checkpoints=tuple(n.strip() for n in args.gcp_checkpoints.split(",") if n.strip()),
         gcp_heights=args.gcp_heights,
         gcp_inlier_threshold_m=args.gcp_threshold,

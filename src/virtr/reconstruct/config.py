@@ -8,6 +8,8 @@ from virtr.core.errors import ConfigError
 
 MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
 MAPPERS = ("incremental", "global")
+CAMERA_MODELS = ("SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV", "FULL_OPENCV")
+"""COLMAP camera models SfM may start from (those the ``mvs`` backend undistorts)."""
 
 
 @dataclass(frozen=True)
@@ -69,8 +71,21 @@ class SfmConfig:
     oblique_min_share: float = 0.2
     """Share of oblique photos above which "auto" frees the focal length at the end."""
 
-    camera_model: str = "SIMPLE_RADIAL"
-    """COLMAP camera model; one camera per distinct (size, EXIF) group of photos."""
+    camera_model: str = "OPENCV"
+    """COLMAP camera model; one camera per distinct (size, EXIF) group of photos. OPENCV
+    (fx, fy, cx, cy, radial k1 k2, tangential p1 p2: the Brown model OpenDroneMap uses by
+    default) takes a small drone lens; SIMPLE_RADIAL (one radial term) cannot take its k2 and
+    bends the map into a bowl: on the twin's realistic parking survey (true k1 -0.11, k2 0.03)
+    SIMPLE_RADIAL left the ground 22 cm low 95 m from the block's centre and the cloud 13.7 cm
+    median from the truth, OPENCV 6.5 cm, OPENCV with ``refine_principal_point`` 3.2 cm."""
+
+    refine_principal_point: bool = True
+    """Also free the principal point in the final bundle adjustment that frees the focal
+    length, which runs only when oblique views decouple them from the flying height (see
+    ``focal_policy``); otherwise it is held at the image centre (COLMAP's default: nadir views
+    alone cannot tell it from a camera tilt). A lens mounted 6.5 px off centre, held there,
+    left the twin's realistic survey 0.54 % off in focal length with a 7 cm bowl at 50 m;
+    freed, 0.11 % and 1 cm."""
 
     mapper: str = "incremental"
     """Pose solver: "incremental" (COLMAP's incremental mapper: registers one image at a time
@@ -199,6 +214,10 @@ class SfmConfig:
             raise ConfigError(f"matcher must be one of {MATCHERS}, got {self.matcher!r}")
         if self.mapper not in MAPPERS:
             raise ConfigError(f"mapper must be one of {MAPPERS}, got {self.mapper!r}")
+        if self.camera_model not in CAMERA_MODELS:
+            raise ConfigError(
+                f"camera_model must be one of {CAMERA_MODELS}, got {self.camera_model!r}"
+            )
         if not self.ba_global_ratio >= 1.01:
             raise ConfigError(f"ba_global_ratio must be >= 1.01, got {self.ba_global_ratio}")
         for name in ("ba_global_max_iterations", "ba_local_max_iterations"):

@@ -131,6 +131,7 @@ def finish_focal_policy(rec, priors: dict[int, dict], config, focal_refined: boo
         ba = pycolmap.BundleAdjustmentOptions()
         ba.refine_focal_length = True
         ba.refine_extra_params = True
+        ba.refine_principal_point = bool(config.refine_principal_point)
         ba.print_summary = False
         ba.ceres.solver_options.num_threads = config.num_threads
         ba.ceres.solver_options.max_num_iterations = max(config.ba_global_max_iterations, 25)
