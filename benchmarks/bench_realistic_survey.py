@@ -176,7 +176,7 @@ def main() -> None:
     ap.add_argument("--refine", choices=("auto", "yes", "no"), default="auto",
                     help="SfmConfig.refine_intrinsics")  # fmt: skip
     ap.add_argument("--hold-principal-point", action="store_true",
-                    help="SfmConfig.refine_principal_point=False (before it was freed)")  # fmt: skip
+                    help="SfmConfig.refine_principal_point=False")  # fmt: skip
     args = ap.parse_args()
 
     from virtr.reconstruct import SfmConfig, run_sfm
