@@ -26,7 +26,10 @@ def shed_site(tmp_path):
 
 
 def test_presets_resolve_and_cite_their_runs():
-    assert set(ERROR_PRESETS) == {"ideal", "photogrammetry", "nerf"}
+    from virtr.cli.common import ERROR_PRESET_NAMES
+
+    assert set(ERROR_PRESETS) == set(ERROR_PRESET_NAMES)
+    assert set(ERROR_PRESETS) == {"ideal", "photogrammetry", "photogrammetry-simple-radial", "nerf"}
     for name in ERROR_PRESETS:
         cfg = error_preset(name)
         assert cfg.preset == name and cfg.preset_overrides == ()
@@ -35,12 +38,19 @@ def test_presets_resolve_and_cite_their_runs():
     ideal, default = error_preset("ideal"), ModelBackendConfig()
     assert all(getattr(ideal, f) == getattr(default, f) for f in ERROR_FIELDS)
     photo = error_preset("photogrammetry")
-    assert photo.drift_amplitude_m == pytest.approx(0.27, abs=0.01)
+    assert photo.drift_amplitude_m == pytest.approx(0.062, abs=0.005)
     assert dict(photo.noise_by_class_m)["car"] > 3 * dict(photo.noise_by_class_m)["road"]
     assert "fit_recon_error_model.py" in PRESET_SOURCES["photogrammetry"]
     assert "No GPU" in PRESET_SOURCES["nerf"] or "not measured" in PRESET_SOURCES["nerf"].lower()
     assert error_preset("nerf").noise_sigma_m > 5 * photo.noise_sigma_m
-    with pytest.raises(ConfigError, match="choose one of ideal, photogrammetry, nerf"):
+    # the one-term lens model's map: the same survey, bent into a bowl
+    bowl = error_preset("photogrammetry-simple-radial")
+    assert bowl.drift_amplitude_m > 4 * photo.drift_amplitude_m
+    assert dict(bowl.noise_by_class_m)["ground"] > 5 * dict(photo.noise_by_class_m)["ground"]
+    assert "SIMPLE_RADIAL" in PRESET_SOURCES["photogrammetry-simple-radial"]
+    with pytest.raises(
+        ConfigError, match="choose one of ideal, photogrammetry, photogrammetry-simple-radial, nerf"
+    ):
         error_preset("lidar")
     with pytest.raises(ConfigError, match="unknown model backend field"):
         error_preset("ideal", noise=0.1)
@@ -54,7 +64,10 @@ def test_explicit_values_override_the_preset():
     assert cfg.preset_overrides == ("noise_sigma_m",)
     cfg = error_preset("photogrammetry", hole_fraction=0.1, drift_amplitude_m=0.2)
     assert cfg.hole_fraction_by_class == () and cfg.hole_fraction == 0.1
-    assert cfg.drift_amplitude_m == 0.2 and cfg.drift_wavelength_m == 72.0
+    assert (
+        cfg.drift_amplitude_m == 0.2
+        and cfg.drift_wavelength_m == ERROR_PRESETS["photogrammetry"].drift_wavelength_m
+    )
     assert cfg.preset_overrides == ("drift_amplitude_m", "hole_fraction")
     with pytest.raises(ConfigError, match="hole_fraction"):
         error_preset("ideal", hole_fraction=0.95)
@@ -73,7 +86,7 @@ def test_cli_records_the_preset_and_final_parameters_in_recon_json(shed_site):
     assert "fit_recon_error_model.py" in prov["error_preset"]["source"]
     cfg = prov["config"]
     assert cfg["noise_sigma_m"] == 0.02 and cfg["noise_by_class_m"] == []
-    assert cfg["drift_amplitude_m"] == pytest.approx(0.27)  # the preset's, not overridden
+    assert cfg["drift_amplitude_m"] == ERROR_PRESETS["photogrammetry"].drift_amplitude_m  # kept
     assert cfg["preset"] == "photogrammetry"
     meta = json.loads((site / "recon" / "recon.json").read_text())
     assert meta["figures"]["error_preset"] == "photogrammetry"

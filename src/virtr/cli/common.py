@@ -130,6 +130,10 @@ def bounded_int(lo: int, hi: int, unit: str = "") -> Callable[[str], int]:
     return parse
 
 
+ERROR_PRESET_NAMES = ("ideal", "photogrammetry", "photogrammetry-simple-radial", "nerf")
+"""``--error-preset`` choices: the names of ``virtr.reconstruct.error_presets.ERROR_PRESETS``
+(not imported here: the CLI starts without numpy; a test checks that the two agree)."""
+
 MAX_SEED = 2**32 - 1
 """Largest seed: numpy's legacy generators (and MuJoCo, Open3D) take a 32-bit unsigned seed."""
 

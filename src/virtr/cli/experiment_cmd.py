@@ -7,7 +7,14 @@ import sys
 import time
 from pathlib import Path
 
-from virtr.cli.common import MAX_SEED, bounded_float, bounded_int, check_output_dir, path_arg
+from virtr.cli.common import (
+    ERROR_PRESET_NAMES,
+    MAX_SEED,
+    bounded_float,
+    bounded_int,
+    check_output_dir,
+    path_arg,
+)
 
 MAX_REPEATS = 1000
 """Most repeats of a route per preset (or per sweep point)."""
@@ -30,7 +37,7 @@ def add_experiment_options(
     """Options shared by ``experiment`` and ``demo``."""
     p.add_argument(
         "--error-preset",
-        choices=["ideal", "photogrammetry", "nerf"],
+        choices=ERROR_PRESET_NAMES,
         default=error_preset,
         help="error preset of the model reconstruction (virtr.reconstruct.error_presets)",
     )

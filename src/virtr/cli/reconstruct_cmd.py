@@ -7,7 +7,13 @@ import json
 from pathlib import Path
 from typing import Any
 
-from virtr.cli.common import bounded_float, non_negative_float, positive_float, write_summary
+from virtr.cli.common import (
+    ERROR_PRESET_NAMES,
+    bounded_float,
+    non_negative_float,
+    positive_float,
+    write_summary,
+)
 
 BACKENDS = ("sfm", "mvs", "nerfstudio", "import", "model")
 CAMERA_MODELS = ("OPENCV", "FULL_OPENCV", "RADIAL", "SIMPLE_RADIAL", "PINHOLE", "SIMPLE_PINHOLE")
@@ -199,11 +205,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     m.add_argument(
         "--error-preset",
-        choices=["ideal", "photogrammetry", "nerf"],
+        choices=ERROR_PRESET_NAMES,
         default="ideal",
         help="measured error model (virtr.reconstruct.error_presets): ideal (the model's "
         "historical 5 cm defaults), photogrammetry (fitted to virtr's SfM+MVS on the realistic "
-        "drone survey), nerf (noise and floaters of a CPU nerfacto run; no GPU run measured)",
+        "drone survey), photogrammetry-simple-radial (the same with a one-term lens model: a "
+        "bowl of 20 cm), nerf (noise and floaters of a CPU nerfacto run; no GPU run measured)",
     )
     m.add_argument(
         "--point-spacing",

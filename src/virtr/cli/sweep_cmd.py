@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from virtr.cli.common import bounded_float, bounded_int, path_arg
+from virtr.cli.common import ERROR_PRESET_NAMES, bounded_float, bounded_int, path_arg
 
 MAX_GRID_POINTS = 1000
 """Most grid points of one sweep (each is a reconstruction, a teach and its repeats)."""
@@ -74,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--error-preset",
-        choices=["ideal", "photogrammetry", "nerf"],
+        choices=ERROR_PRESET_NAMES,
         default="ideal",
         help="error preset the grid's values are set over",
     )

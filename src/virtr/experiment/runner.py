@@ -81,7 +81,8 @@ class ExperimentConfig:
     backend: str = "model"
     """Reconstruction backend: ``model`` (fast error model), ``sfm`` or ``mvs``."""
     error_preset: str = "ideal"
-    """Error preset of the ``model`` backend (``ideal``, ``photogrammetry``, ``nerf``:
+    """Error preset of the ``model`` backend (``ideal``, ``photogrammetry``,
+    ``photogrammetry-simple-radial``, ``nerf``:
     :mod:`virtr.reconstruct.error_presets`, each measured); the demo uses photogrammetry."""
     route_xy_m: tuple[tuple[float, float], ...] = ()
     """Waypoints (x, y) of the route in the world frame, m (empty: the preset's default route)."""
@@ -119,9 +120,11 @@ class ExperimentConfig:
             raise ConfigError("corrected corrects the VirT&R route: keep VirT&R (virtual)")
         if self.backend not in ("model", "sfm", "mvs"):
             raise ConfigError(f"backend must be model, sfm or mvs, got {self.backend!r}")
-        if self.error_preset not in ("ideal", "photogrammetry", "nerf"):
+        from virtr.reconstruct.error_presets import ERROR_PRESETS
+
+        if self.error_preset not in ERROR_PRESETS:
             raise ConfigError(
-                f"error_preset must be ideal, photogrammetry or nerf, got {self.error_preset!r}"
+                f"error_preset must be one of {', '.join(ERROR_PRESETS)}, got {self.error_preset!r}"
             )
 
 

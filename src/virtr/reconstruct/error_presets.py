@@ -9,12 +9,19 @@ parameters come from a measured reconstruction, and cites the run that measured 
   default of ``virtr reconstruct --backend model`` so existing sweeps keep their meaning.
   Measured itself, not fitted: 3.4 cm median / 8.4 cm p90 cloud-to-truth on ``parking``.
 - ``photogrammetry``: virtr's own SfM + MVS on the twin's realistic drone survey
-  (``virtr survey --realism drone``, density 0.05), georegistered as virtr does it now
-  (barometer offset against the take-off altitude, GLS under the drifting GNSS bias), fitted
-  against the truth by ``benchmarks/fit_recon_error_model.py``: the map as delivered. Surface
-  noise per class (textureless ground 28 cm, roads 2.7 cm), a smooth drift of the paved
-  surfaces (0.27 m amplitude, 72 m wavelength), no significant scale, holes per class (the
-  MVS loses roofs, poles and a third of the cars) and 1 % floaters.
+  (``virtr survey --realism drone``, density 0.05) as virtr reconstructs it now (OPENCV lens
+  model, principal point freed with the focal length, barometer offset against the take-off
+  altitude, GLS under the drifting GNSS bias), fitted against the truth by
+  ``benchmarks/fit_recon_error_model.py``. Surface noise per class (roads 1.1 cm, the ground's
+  5 m tiles 5 cm, cars 10 cm), a smooth drift (6 cm vertical over a 135 m wavelength, 14 cm
+  horizontal on the few walls and car sides left), no significant scale, holes per class (the
+  MVS loses roofs, poles and 40 % of the cars) and 0.4 % floaters. The map's common offset
+  (the GNSS bias' 0.38 m) is taken off first: a rigid offset moves map and taught path alike.
+- ``photogrammetry-simple-radial``: the same survey and pipeline with a one-term lens model
+  and the principal point held (virtr's SfM before 2026-12-25, COLMAP's default camera): the
+  map bends into a 20 cm bowl (textureless ground 28 cm, roads 2.7 cm, drift 0.27 m / 72 m);
+  what a pipeline that under-models a drone lens delivers, and the map of the README's
+  imperfect-map figures measured before then.
 - ``nerf``: nerfacto through the ``nerfstudio`` backend. No GPU run has been measured (no GPU
   was lent to the task that made the preset); its surface noise, floaters and offsets are
   fitted to the CPU run of ``benchmarks/bench_nerfstudio_cpu.py`` (2000 iterations of the
@@ -40,21 +47,46 @@ from virtr.core.errors import ConfigError
 from virtr.reconstruct.model_config import ModelBackendConfig
 
 PHOTOGRAMMETRY_RUN = (
-    "2026-12-16: SfM + MVS of the realistic parking survey (parking seed 0, realism drone "
-    "seed 0, density 0.05; `python benchmarks/bench_realistic_survey.py --mvs --site "
-    "/tmp/bench_full_after`, 18:07-18:39 UTC, SfM of commit 56a4eb3: 281/290 photos, focal "
-    "-0.16 % vs the truth), re-georegistered as virtr's georegistration now does it "
-    "(commits 4b207b4, 6ffe707: barometer offset 12.00 m taken off against the take-off "
-    "altitude, GLS Sim(3) under the drifting GNSS bias, scale -0.77 %; the MVS cloud mapped "
-    "by the same similarity) into /tmp/maps_site_v2; `bench_realistic_survey.py --site "
-    "/tmp/maps_site_v2 --reuse --mvs`: delivered cloud 13.7 cm median / 34 cm p90 from the "
-    "truth, route completeness 99.7 %; then (20:15 UTC) `python "
-    "benchmarks/fit_recon_error_model.py --site /tmp/maps_site_v2` (2 M of 8.46 M points, "
-    "the map as delivered, no alignment): noise 3.2 cm (road 2.7, ground 3.3, marking 6.0, "
-    "building 7.9, curb 9.5, car 11.8, pole 16.3 cm); drift, on the roads' 5 m tiles "
-    "(`--drift-class road`): vertical amplitude 0.27 m (tile medians' std 8.5 cm), "
-    "wavelength 72 m, horizontal (walls) 0.39 m; the textureless 'ground' class errs apart: "
-    "its tiles sit 19 cm low with a 28 cm std (modelled as 28 cm noise on it; over all "
+    "2026-12-25: SfM + MVS of the realistic parking survey (parking seed 0, realism drone "
+    "seed 0, density 0.05) at commit f72144f (OPENCV lens model, principal point freed in the "
+    "final bundle adjustment, the defaults since): `python benchmarks/bench_realistic_survey.py "
+    "--site /work/sites/rsurvey_pp --mvs` on the idle 2-core machine, 6.6 min in all: "
+    "281/290 photos, focal -0.11 % vs the truth, vertical scale -0.20 %, delivered cloud "
+    "3.2 cm median / 8.2 cm p90 from the truth, route completeness 100 %; then `python "
+    "benchmarks/fit_recon_error_model.py --site /work/sites/rsurvey_pp --align offset` (2 M "
+    "of 7.5 M points; the cameras' mean offset from the truth, (+0.27, +0.27, -0.02) m, taken "
+    "off: 2.8 cm median / 6.9 cm p90): noise 1.1 cm (road 1.1, building 1.2, marking 5.3, "
+    "pole 7.1, curb 8.2, car 10.4 cm; ground 0.9 cm within its 5 m tiles, whose offsets "
+    "scatter 5.0 cm robust std, 13 cm plain std with 11 of 428 tiles at the block's west "
+    "edge 15-50 cm off: modelled as 5 cm noise on it); drift, on the roads' 5 m tiles: "
+    "vertical amplitude 0.062 m, wavelength 135 m, horizontal (walls, car sides, curbs) "
+    "0.14 m; scale +0.02 %; floaters 0.4 % at 0.31-1.09 m; holes per class of the surface two "
+    "survey cameras saw (unaligned fit): road 0.6 %, curb 0.2 %, marking 4 %, ground 26 %, "
+    "car 40 %, pole 95 %, building 96 % (the MVS keeps almost nothing above 4 m: roofs 2-18 m "
+    "under a 20 m nadir flight), mean hole radius within 30 m of the route 5.6 m. Before the "
+    "lens model (SIMPLE_RADIAL, principal point held; 2026-12-16, commit 56a4eb3) the same "
+    "survey gave 13.7 cm / 34 cm, a 0.27 m / 72 m drift and a 28 cm ground scatter: that "
+    "preset is the `photogrammetry` of the README's figures measured before 2026-12-25"
+)
+"""The run the ``photogrammetry`` preset was fitted from (command, date, figures)."""
+
+SIMPLE_RADIAL_RUN = (
+    "the `photogrammetry` preset until 2026-12-25. 2026-12-16: SfM + MVS of the realistic "
+    "parking survey (parking seed 0, realism drone seed 0, density 0.05; `python "
+    "benchmarks/bench_realistic_survey.py --mvs --site /tmp/bench_full_after`, 18:07-18:39 "
+    "UTC, SfM of commit 56a4eb3, SIMPLE_RADIAL lens model with the principal point held: "
+    "281/290 photos, focal -0.16 % vs the truth), re-georegistered as virtr's "
+    "georegistration now does it (commits 4b207b4, 6ffe707: barometer offset 12.00 m taken "
+    "off against the take-off altitude, GLS Sim(3) under the drifting GNSS bias, scale "
+    "-0.77 %; the MVS cloud mapped by the same similarity) into /tmp/maps_site_v2; "
+    "`bench_realistic_survey.py --site /tmp/maps_site_v2 --reuse --mvs`: delivered cloud "
+    "13.7 cm median / 34 cm p90 from the truth, route completeness 99.7 %; then (20:15 UTC)"
+    " `python benchmarks/fit_recon_error_model.py --site /tmp/maps_site_v2` (2 M of 8.46 M "
+    "points, the map as delivered, no alignment): noise 3.2 cm (road 2.7, ground 3.3, "
+    "marking 6.0, building 7.9, curb 9.5, car 11.8, pole 16.3 cm); drift, on the roads' 5 m"
+    " tiles (`--drift-class road`): vertical amplitude 0.27 m (tile medians' std 8.5 cm), "
+    "wavelength 72 m, horizontal (walls) 0.39 m; the textureless 'ground' class errs apart:"
+    " its tiles sit 19 cm low with a 28 cm std (modelled as 28 cm noise on it; over all "
     "surfaces the tile field's amplitude is 0.85 m); scale -0.06 %; floaters 1.0 % at "
     "0.31-0.87 m; holes per class of the surface two survey cameras saw: road 0.8 %, curb "
     "0.3 %, marking 5 %, ground 27 %, car 38 %, pole 96 %, building 97 % (the MVS keeps "
@@ -63,7 +95,9 @@ PHOTOGRAMMETRY_RUN = (
     "9.3 cm median / 36.8 cm p90, route completeness 97.7 % (refitted: road drift 0.21 m / "
     "66 m, road noise 2.9 cm, car 11.6 cm, scale -0.06 %)"
 )
-"""The run the ``photogrammetry`` preset was fitted from (command, date, figures)."""
+"""The run the ``photogrammetry-simple-radial`` preset was fitted from: virtr's SfM + MVS of the
+same survey with a one-term lens model (COLMAP's default SIMPLE_RADIAL, which cannot take the
+drone lens' k2) and the principal point held, the pipeline before 2026-12-25."""
 
 NERF_RUN = (
     "docs/nerfstudio.md, 2026-12-13: `python benchmarks/bench_nerfstudio_cpu.py --ns-bin "
@@ -86,6 +120,16 @@ IDEAL_RUN = (
 """Where the ``ideal`` preset comes from."""
 
 _PHOTOGRAMMETRY_NOISE = (
+    ("road", 0.011),
+    ("ground", 0.05),
+    ("building", 0.012),
+    ("marking", 0.053),
+    ("pole", 0.071),
+    ("curb", 0.082),
+    ("car", 0.104),
+)
+
+_SIMPLE_RADIAL_NOISE = (
     ("road", 0.027),
     ("ground", 0.28),
     ("marking", 0.060),
@@ -99,8 +143,29 @@ ERROR_PRESETS: dict[str, ModelBackendConfig] = {
     "ideal": ModelBackendConfig(preset="ideal"),
     "photogrammetry": ModelBackendConfig(
         preset="photogrammetry",
-        noise_sigma_m=0.032,
+        noise_sigma_m=0.011,
         noise_by_class_m=_PHOTOGRAMMETRY_NOISE,
+        drift_amplitude_m=0.062,
+        drift_horizontal_ratio=2.3,
+        drift_wavelength_m=135.0,
+        scale_error=0.0,
+        hole_fraction=0.0,
+        hole_fraction_by_class=(
+            ("road", 0.006),
+            ("marking", 0.04),
+            ("ground", 0.26),
+            ("car", 0.40),
+            ("pole", 0.95),
+            ("building", 0.96),
+        ),
+        hole_radius_m=5.6,
+        floater_fraction=0.004,
+        floater_offset_m=(0.31, 1.09),
+    ),
+    "photogrammetry-simple-radial": ModelBackendConfig(
+        preset="photogrammetry-simple-radial",
+        noise_sigma_m=0.032,
+        noise_by_class_m=_SIMPLE_RADIAL_NOISE,
         drift_amplitude_m=0.27,
         drift_horizontal_ratio=1.4,
         drift_wavelength_m=72.0,
@@ -121,10 +186,10 @@ ERROR_PRESETS: dict[str, ModelBackendConfig] = {
     "nerf": ModelBackendConfig(
         preset="nerf",
         noise_sigma_m=0.29,
-        drift_amplitude_m=0.27,
-        drift_horizontal_ratio=1.4,
-        drift_wavelength_m=72.0,
-        scale_error=-0.0006,
+        drift_amplitude_m=0.062,
+        drift_horizontal_ratio=2.3,
+        drift_wavelength_m=135.0,
+        scale_error=0.0,
         floater_fraction=0.53,
         floater_offset_m=(0.5, 2.05),
     ),
@@ -134,6 +199,7 @@ ERROR_PRESETS: dict[str, ModelBackendConfig] = {
 PRESET_SOURCES: dict[str, str] = {
     "ideal": IDEAL_RUN,
     "photogrammetry": PHOTOGRAMMETRY_RUN,
+    "photogrammetry-simple-radial": SIMPLE_RADIAL_RUN,
     "nerf": NERF_RUN,
 }
 """The measurement behind each preset (recorded in recon.json)."""
