@@ -82,6 +82,7 @@ def main() -> int:
     ap.add_argument("--site", type=Path, default=None, help="site folder (default: temporary)")
     ap.add_argument("--reuse", action="store_true", help="re-georegister DIR/sfm only")
     ap.add_argument("--checkpoints", default="", help="comma-separated GCPs held out")
+    ap.add_argument("--camera-model", default=None, help="SfmConfig.camera_model (OPENCV)")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from shared_data import SHARED_DATA
@@ -98,6 +99,7 @@ def main() -> int:
     cfg = SfmConfig(
         gcp_file=str(copr / "gcp_list.txt"),
         gcp_checkpoints=tuple(n for n in args.checkpoints.split(",") if n),
+        camera_model=args.camera_model or SfmConfig.camera_model,
     )
     t0 = time.perf_counter()
     r = regeoregister_sfm(site, cfg) if args.reuse else run_sfm(site, cfg)
