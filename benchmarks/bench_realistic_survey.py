@@ -37,8 +37,13 @@ Before and after the lens model (2026-12-25, this 2-core machine, idle; seed 0):
 -0.07 %, 7 cm, 6.5 / 18.2 cm, focal +0.54 %; the defaults (OPENCV, principal point freed with
 the focal length): focal -0.11 %, vertical scale -0.20 %, 1 cm, 3.2 / 8.2 cm, 6.6 min in all.
 
+Another lens: ``--focal-error -0.015 --k1 -0.05 --k2 0.012 --p1 2e-4 --p2=-1e-4
+--principal-offset 0.008 -0.006 --seed 2`` (2026-12-25: focal +0.03 %, k1 -0.0500, k2 0.0121,
+principal point within 0.2 px, scales within 0.07 %, cloud 1.1 / 6.1 cm after the cameras'
+Sim(3), 26.1 / 34.5 cm as delivered: the barometric height left that map 25 cm low).
+
 Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--site DIR]
-[--camera-model M] [--hold-principal-point]``
+[--camera-model M] [--hold-principal-point] [--focal-error F --k1 K1 ...]``
 """
 
 from __future__ import annotations
@@ -177,6 +182,11 @@ def main() -> None:
                     help="SfmConfig.refine_intrinsics")  # fmt: skip
     ap.add_argument("--hold-principal-point", action="store_true",
                     help="SfmConfig.refine_principal_point=False")  # fmt: skip
+    for name in ("focal-error", "k1", "k2", "p1", "p2"):
+        ap.add_argument(f"--{name}", type=float, default=None,
+                        help=f"CameraRealism.{name.replace('-', '_')} (another lens)")  # fmt: skip
+    ap.add_argument("--principal-offset", type=float, nargs=2, default=None, metavar=("X", "Y"),
+                    help="CameraRealism.principal_offset (fractions of the size)")  # fmt: skip
     args = ap.parse_args()
 
     from virtr.reconstruct import SfmConfig, run_sfm
@@ -200,6 +210,10 @@ def main() -> None:
     t0 = time.perf_counter()
     if not (args.reuse and (site / "images" / "survey_summary.json").is_file()):
         real = CameraRealism.preset(args.realism, seed=args.seed)
+        lens = {n: getattr(args, n) for n in ("focal_error", "k1", "k2", "p1", "p2")}
+        if args.principal_offset is not None:
+            lens["principal_offset"] = tuple(args.principal_offset)
+        real = dataclasses.replace(real, **{k: v for k, v in lens.items() if v is not None})
         scfg = SurveyConfig(density=args.density, realism=real, forward=not args.nadir_only,
                             oblique=not args.nadir_only)  # fmt: skip
         res = run_survey(site, scfg, world=world)
