@@ -27,11 +27,18 @@ ALT0 = 150.0
 """Altitude of the site's origin, on the ground (the take-off point's altitude), metres."""
 
 
-def _site(tmp_path, baro_m: float = BARO_M, abs_extra_m: float = 0.0, shift_m: float = 0.0):
+def _site(
+    tmp_path,
+    baro_m: float = BARO_M,
+    abs_extra_m: float = 0.0,
+    shift_m: float = 0.0,
+    drift_m: np.ndarray | None = None,
+):
     """SITE with site.json, photos (EXIF GPS with the barometer's offset, DJI XMP
-    RelativeAltitude 60 m, AbsoluteAltitude + abs_extra_m) and the scene's model: in its own
-    frame (returned) and, in SITE/sfm, in the site frame lifted by ``shift_m`` (as a fit to
-    the offset altitudes leaves it)."""
+    RelativeAltitude 60 m, AbsoluteAltitude + abs_extra_m; ``drift_m``: a per-photo drift of
+    the barometer on all three altitudes) and the scene's model: in its own frame (returned)
+    and, in SITE/sfm, in the site frame lifted by ``shift_m`` (as a fit to the offset
+    altitudes leaves it)."""
     from virtr.io.exif import write_jpeg
     from virtr.survey.xmp import dji_xmp_packet
 
@@ -46,11 +53,13 @@ def _site(tmp_path, baro_m: float = BARO_M, abs_extra_m: float = 0.0, shift_m: f
     site_rec = type(model)(model)
     apply_sim3(site_rec, np.linalg.inv(sc.S_model_site))
     centres = camera_centres(site_rec)
-    for name, c in centres.items():
+    for k, (name, c) in enumerate(centres.items()):
         lat, lon, alt = enu_to_geodetic(c[None], *origin)[0]
-        tags = {"RelativeAltitude": float(c[2]), "AbsoluteAltitude": alt + baro_m + abs_extra_m}
+        d = 0.0 if drift_m is None else float(drift_m[k])
+        tags = {"RelativeAltitude": float(c[2]) + d,
+                "AbsoluteAltitude": alt + baro_m + abs_extra_m + d}  # fmt: skip
         write_jpeg(site / "images" / name, np.zeros((8, 16, 3), np.uint8),
-                   gps=(lat, lon, alt + baro_m), xmp=dji_xmp_packet(tags))  # fmt: skip
+                   gps=(lat, lon, alt + baro_m + d), xmp=dji_xmp_packet(tags))  # fmt: skip
     lift = np.eye(4)
     lift[2, 3] = shift_m
     apply_sim3(site_rec, lift)
@@ -75,6 +84,20 @@ def test_the_offset_is_invisible_without_a_reference_and_flagged_with_one(tmp_pa
     site2, _ = _site(tmp_path / "ok", shift_m=0.0)
     c = {x.name: x for x in check_site(site2, takeoff_alt_m=ALT0).checks}
     assert c["ground_altitude"].status == "pass" and c["ground_altitude"].value < 0.3
+
+
+def test_the_take_off_check_reports_the_barometer_drift_it_cannot_place(tmp_path):
+    # a barometer drifting 0-0.6 m over the flight: the model (fitted to the drifting
+    # altitudes) sits at their mean drift, which the take-off check cannot see; it says so
+    drift = np.linspace(0.0, 0.6, 15)
+    site, _ = _site(tmp_path, shift_m=BARO_M + float(drift.mean()), drift_m=drift)
+    c = {x.name: x for x in check_site(site, takeoff_alt_m=ALT0).checks}["ground_altitude"]
+    sd = 1.4826 * np.median(np.abs(drift - np.median(drift)))
+    assert f"drifts {sd:.2f} m (robust sd)" in c.message, c.message
+    assert c.value == pytest.approx(BARO_M, abs=0.3)  # the offset is still found
+    site2, _ = _site(tmp_path / "steady", shift_m=0.0)
+    c2 = {x.name: x for x in check_site(site2, takeoff_alt_m=ALT0).checks}["ground_altitude"]
+    assert "drifts 0.00 m" in c2.message, c2.message
 
 
 def test_exif_and_dji_altitudes_that_disagree_warn_without_a_reference(tmp_path):

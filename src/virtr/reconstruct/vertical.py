@@ -173,8 +173,11 @@ def ground_altitude_check(
     rel = np.asarray(relative_alt_m, dtype=np.float64)
     ok = np.isfinite(rel) & (rel > 2.0)
     g = np.asarray(ground_z_m, dtype=np.float64)
+    drift_sd = None
     if ok.sum() >= MIN_PHOTOS:
-        model_alt, what = float(np.median(C[ok, 2] - rel[ok])) + origin_alt_m, "take-off"
+        takeoff_z = C[ok, 2] - rel[ok]
+        model_alt, what = float(np.median(takeoff_z)) + origin_alt_m, "take-off"
+        drift_sd = float(1.4826 * np.median(np.abs(takeoff_z - np.median(takeoff_z))))
     elif np.isfinite(g).sum() >= MIN_PHOTOS:
         model_alt, what = float(np.nanmedian(g)) + origin_alt_m, "ground below the cameras"
     else:
@@ -187,4 +190,10 @@ def ground_altitude_check(
         msg += f"; GPS altitudes corrected by {-applied['offset_m']:+.1f} m (barometer offset)"
     elif status != "pass":
         msg += "; the photos' altitudes are offset (barometer): rerun with --takeoff-altitude"
+    if drift_sd is not None:
+        # the model's take-off height follows the barometer (both its altitudes and its
+        # RelativeAltitude drift alike), so it cannot see the drift's mean; it sees its spread
+        msg += (f"; RelativeAltitude drifts {drift_sd:.2f} m (robust sd) against the model's "
+                "camera heights over the flight, so the map's absolute height is uncertain "
+                "by up to about that (GCPs with heights or RTK pin it)")  # fmt: skip
     return Check(name, status, abs(off), WARN_M, FAIL_M, "m", msg)
