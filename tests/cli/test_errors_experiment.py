@@ -45,14 +45,14 @@ def _earlier(command: str):
     def setup(tmp):
         from virtr.cli.experiment_cmd import experiment_config
         from virtr.cli.main import build_parser
-        from virtr.core.config import config_to_dict
+        from virtr.experiment.runner import experiment_settings
 
         if command == "sweep":
             marker, data = "sweep_config.json", {"seed": 99}
         else:
             args = build_parser().parse_args([command, "--out", "x", "--seed", "99"])
             cfg = experiment_config(args, ("parking",), (2,))
-            marker, data = "experiment_config.json", config_to_dict(cfg)
+            marker, data = "experiment_config.json", experiment_settings(cfg)
         for name in ("e", "s", "d"):
             (tmp / name).mkdir()
             (tmp / name / marker).write_text(json.dumps(data))
@@ -260,3 +260,24 @@ def test_resume_with_the_same_settings_is_allowed(tmp_path):
     changed = config_to_dict(experiment_config(other, ("parking",), (2,)))
     with pytest.raises(DataError, match=r"other settings \(seed\)"):
         check_resumable_out(out, "experiment_config.json", changed, "experiment")
+
+
+def test_a_preset_refitted_under_its_name_is_not_resumed(tmp_path):
+    # the same --error-preset name, but the maps were made with the preset's earlier values
+    from virtr.cli.experiment_cmd import check_resumable_out, experiment_config
+    from virtr.cli.main import build_parser
+    from virtr.core.errors import DataError
+    from virtr.experiment.runner import experiment_settings
+    from virtr.io.atomic import write_json
+
+    out = tmp_path / "d"
+    args = build_parser().parse_args(["demo", "--out", str(out)])
+    cfg = experiment_config(args, ("parking",), (2,))
+    out.mkdir()
+    earlier = experiment_settings(cfg)
+    earlier["error_preset_values"]["drift_amplitude_m"] = 0.27
+    write_json(out / "experiment_config.json", earlier)
+    with pytest.raises(DataError, match=r"other settings \(error_preset_values\)"):
+        check_resumable_out(out, "experiment_config.json", experiment_settings(cfg), "demo")
+    write_json(out / "experiment_config.json", experiment_settings(cfg))
+    assert check_resumable_out(out, "experiment_config.json", experiment_settings(cfg), "demo")

@@ -67,9 +67,9 @@ def run_demo(args: argparse.Namespace) -> int:
     cfg = experiment_config(args, (args.preset,), (args.repeats,))
     check_experiment_inputs(args, cfg.presets, args.repeats)
     if not args.fresh:  # resuming: only an earlier run with the same settings
-        from virtr.core.config import config_to_dict
+        from virtr.experiment.runner import experiment_settings
 
-        check_resumable_out(args.out, "experiment_config.json", config_to_dict(cfg), "demo")
+        check_resumable_out(args.out, "experiment_config.json", experiment_settings(cfg), "demo")
     if args.fresh and args.out.exists():
         shutil.rmtree(args.out)
     t0 = time.perf_counter()

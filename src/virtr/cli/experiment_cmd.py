@@ -178,10 +178,9 @@ def experiment_config(args: argparse.Namespace, presets: tuple[str, ...], repeat
 
 def run_experiment_cmd(args: argparse.Namespace) -> int:
     """Parse -> ExperimentConfig -> run_experiment -> print Table II."""
-    from virtr.core.config import config_to_dict
     from virtr.core.errors import InputError
     from virtr.experiment.engine import make_engine
-    from virtr.experiment.runner import PAPER, run_experiment
+    from virtr.experiment.runner import PAPER, experiment_settings, run_experiment
 
     if args.paper:
         if args.repeats is not None:
@@ -196,7 +195,7 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
         repeats = DEFAULT_REPEATS if args.repeats is None else args.repeats
         cfg = experiment_config(args, presets, tuple(repeats for _ in presets))
     check_experiment_inputs(args, cfg.presets, max(cfg.repeats))
-    check_resumable_out(args.out, "experiment_config.json", config_to_dict(cfg), "experiment")
+    check_resumable_out(args.out, "experiment_config.json", experiment_settings(cfg), "experiment")
     t0 = time.perf_counter()
     engine = make_engine(args.engine, args.workers, args.ray_address)
     try:

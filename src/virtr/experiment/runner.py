@@ -403,6 +403,18 @@ def experiment_routes(cfg: ExperimentConfig) -> tuple[tuple[str, ...], tuple[str
     return routes, tuple(s for s in STAGES if s in needed)
 
 
+def experiment_settings(cfg: ExperimentConfig) -> dict:
+    """What ``OUT/experiment_config.json`` records (and a resumed run must match): the config,
+    and the values its error preset stands for, so that a preset refitted under the same name
+    is not resumed over maps made with the old values."""
+    from virtr.reconstruct.error_presets import error_preset
+
+    return {
+        **config_to_dict(cfg),
+        "error_preset_values": config_to_dict(error_preset(cfg.error_preset)),
+    }
+
+
 def run_experiment(
     out_dir: str | os.PathLike[str],
     config: ExperimentConfig | None = None,
@@ -421,7 +433,7 @@ def run_experiment(
     cfg = config or ExperimentConfig()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "experiment_config.json", config_to_dict(cfg))
+    write_json(out / "experiment_config.json", experiment_settings(cfg))
     routes, stages = experiment_routes(cfg)
     plans = [
         SitePlan(out / preset, preset, cfg, stages, routes, n)
