@@ -117,10 +117,10 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
         check_resumable_out,
         progress_bar,
     )
-    from virtr.core.config import config_to_dict, replace_checked
+    from virtr.core.config import replace_checked
     from virtr.core.errors import ConfigError
     from virtr.experiment.engine import make_engine
-    from virtr.experiment.runner import ExperimentConfig
+    from virtr.experiment.runner import ExperimentConfig, experiment_settings
     from virtr.experiment.sweep import SweepConfig, parse_grid, run_sweep
     from virtr.experiment.sweep_outputs import write_sweep
     from virtr.repeat.loop import RepeatConfig
@@ -150,7 +150,7 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
         x0, y0, x1, y1 = build_scene(args.preset, args.seed).extent_xy_m
         m = WorldConfig().margin_m
         check_waypoints_inside(ex.route_xy_m, (x0 - m, y0 - m, x1 + m, y1 + m))
-    check_resumable_out(args.out, "sweep_config.json", config_to_dict(cfg), "sweep")
+    check_resumable_out(args.out, "sweep_config.json", experiment_settings(cfg), "sweep")
     t0 = time.perf_counter()
     engine = make_engine(args.engine, args.workers, args.ray_address)
     try:

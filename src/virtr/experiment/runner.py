@@ -403,16 +403,15 @@ def experiment_routes(cfg: ExperimentConfig) -> tuple[tuple[str, ...], tuple[str
     return routes, tuple(s for s in STAGES if s in needed)
 
 
-def experiment_settings(cfg: ExperimentConfig) -> dict:
-    """What ``OUT/experiment_config.json`` records (and a resumed run must match): the config,
-    and the values its error preset stands for, so that a preset refitted under the same name
-    is not resumed over maps made with the old values."""
+def experiment_settings(cfg) -> dict:  # noqa: ANN001 (ExperimentConfig | SweepConfig)
+    """What ``OUT/experiment_config.json`` (``sweep_config.json`` for a ``SweepConfig``, whose
+    ``experiment`` holds the preset) records, and a resumed run must match: the config, and
+    the values its error preset stands for, so that a preset refitted under the same name is
+    not resumed over maps made with its earlier values."""
     from virtr.reconstruct.error_presets import error_preset
 
-    return {
-        **config_to_dict(cfg),
-        "error_preset_values": config_to_dict(error_preset(cfg.error_preset)),
-    }
+    name = getattr(cfg, "experiment", cfg).error_preset
+    return {**config_to_dict(cfg), "error_preset_values": config_to_dict(error_preset(name))}
 
 
 def run_experiment(

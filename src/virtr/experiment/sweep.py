@@ -38,6 +38,7 @@ from virtr.experiment.runner import (
     Progress,
     SitePlan,
     _no_progress,
+    experiment_settings,
     run_plans,
 )
 
@@ -209,7 +210,6 @@ def run_sweep(
         baseline's (None without ``ltr``). Write them with
         :func:`virtr.experiment.sweep_outputs.write_sweep`.
     """
-    from virtr.core.config import config_to_dict
     from virtr.experiment.local_engine import LocalEngine
     from virtr.io.atomic import write_json
 
@@ -217,7 +217,7 @@ def run_sweep(
     ex = cfg.experiment
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "sweep_config.json", config_to_dict(cfg))
+    write_json(out / "sweep_config.json", experiment_settings(cfg))
     engine = engine or LocalEngine(ex.workers)
     preset, n = ex.presets[0], ex.repeats[0]
     ltr_routes = (LTR_ROUTE,) if ex.ltr else ()
