@@ -18,6 +18,8 @@ Checks (each "pass", "warn", "fail" or "skip" with its value and limits):
   variance a linear trend over the block explains (a tilt or scale error shows as a trend);
 * ``gimbal_vs_orientation``: the photos' off-nadir angles against the XMP gimbal pitch, and
   ``gimbal_yaw_vs_orientation``: the heading of the image's top against the gimbal yaw;
+* ``nadir_bow``: the model's bow (dome or bowl) over the block, from the radial lean of its
+  nadir cameras, which a stabilised gimbal holds vertical (:mod:`virtr.reconstruct.bow`);
 * ``gcp_checkpoints``: the leave-one-out RMS of the ground control points and the points the
   robust fit rejected (fails when it rejected more than it kept; when georegistered by GCPs);
 * ``reprojection``: the model's mean reprojection error, pixels;
@@ -250,6 +252,8 @@ def run_checks(
     )  # fmt: skip
     checks.append(_yaw_check(ims, [meta.get(n, {}) for n in names]) if metric else _grade(
         "gimbal_yaw_vs_orientation", None, 5.0, 15.0, "deg", "scale unknown"))  # fmt: skip
+    checks.append(_bow_check(ims, pitch) if metric else _grade(
+        "nadir_bow", None, BOW_WARN_M, BOW_FAIL_M, "m", "scale unknown"))  # fmt: skip
     rp = float(rec.compute_mean_reprojection_error())
     checks.append(_grade("reprojection", rp, 1.0, 2.0, "px", f"mean reprojection {rp:.2f} px"))
     rough = _roughness(rec) if metric else None
@@ -279,6 +283,29 @@ def _gcp_check(gcp: dict | None) -> Check:
         why = f"{msg}; the fit rejected {outliers} of {outliers + n} placed points"
         c = Check(c.name, "fail", c.value, c.warn_above, c.fail_above, c.unit, why)
     return c
+
+
+BOW_WARN_M, BOW_FAIL_M = 0.10, 0.50
+"""``nadir_bow`` limits, metres of bow over the block's radius (the cloud's 10 cm p90 bar;
+half a metre bends a route's map beyond what the repeat's localization absorbs)."""
+
+
+def _bow_check(ims, pitch_deg: np.ndarray) -> Check:
+    """The model's bow from its nadir cameras' radial lean (:mod:`virtr.reconstruct.bow`)."""
+    from virtr.reconstruct.bow import MIN_PHOTOS, nadir_bow
+
+    C = np.array([im.projection_center() for im in ims])
+    D = np.array([im.viewing_direction() for im in ims])
+    b = nadir_bow(C, D, pitch_deg)
+    if b is None:
+        return _grade("nadir_bow", None, BOW_WARN_M, BOW_FAIL_M, "m", f"fewer than "
+                      f"{MIN_PHOTOS} photos with a nadir XMP gimbal pitch over a block of 15 m "
+                      "or more")  # fmt: skip
+    msg = (f"{b.photos} nadir cameras lean {1e3 * b.slope_per_m:+.3f} mrad per metre from the "
+           f"block's centre: the model is bowed {b.bow_m:+.2f} m over {b.radius_m:.0f} m (a "
+           "wrong focal length or lens model bends a nadir block so; obliques, a calibrated "
+           "camera or GCPs with heights pin it)")  # fmt: skip
+    return _grade("nadir_bow", abs(b.bow_m), BOW_WARN_M, BOW_FAIL_M, "m", msg)
 
 
 def _yaw_check(ims, metas) -> Check:
