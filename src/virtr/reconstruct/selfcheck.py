@@ -186,6 +186,7 @@ def run_checks(
     ims = [im for im in rec.images.values() if im.has_pose]
     names = [im.name for im in ims]
     C = np.array([im.projection_center() for im in ims])
+    D = np.array([im.viewing_direction() for im in ims]).reshape(-1, 3)
     priors = {c["camera_id"]: c["focal_prior_px"] for c in (report.get("intrinsics") or {}).get(
         "cameras", [])}  # fmt: skip
     for im in ims:
@@ -243,8 +244,7 @@ def run_checks(
     ok = np.isfinite(pitch)
     gim = None
     if metric and ok.sum() >= 3:
-        d = np.array([im.viewing_direction() for im in ims])
-        off = np.degrees(np.arccos(np.clip(-d[:, 2], -1, 1)))
+        off = np.degrees(np.arccos(np.clip(-D[:, 2], -1, 1)))
         gim = float(np.median(np.abs(off[ok] - (90.0 + pitch[ok]))))
     checks.append(
         _grade("gimbal_vs_orientation", gim, 5.0, 15.0, "deg", "no XMP gimbal pitch"
@@ -252,7 +252,7 @@ def run_checks(
     )  # fmt: skip
     checks.append(_yaw_check(ims, [meta.get(n, {}) for n in names]) if metric else _grade(
         "gimbal_yaw_vs_orientation", None, 5.0, 15.0, "deg", "scale unknown"))  # fmt: skip
-    checks.append(_bow_check(ims, pitch) if metric else _grade(
+    checks.append(_bow_check(C, D, pitch) if metric else _grade(
         "nadir_bow", None, BOW_WARN_M, BOW_FAIL_M, "m", "scale unknown"))  # fmt: skip
     rp = float(rec.compute_mean_reprojection_error())
     checks.append(_grade("reprojection", rp, 1.0, 2.0, "px", f"mean reprojection {rp:.2f} px"))
@@ -290,13 +290,12 @@ BOW_WARN_M, BOW_FAIL_M = 0.10, 0.50
 half a metre bends a route's map beyond what the repeat's localization absorbs)."""
 
 
-def _bow_check(ims, pitch_deg: np.ndarray) -> Check:
-    """The model's bow from its nadir cameras' radial lean (:mod:`virtr.reconstruct.bow`)."""
+def _bow_check(centres_m: np.ndarray, directions: np.ndarray, pitch_deg: np.ndarray) -> Check:
+    """The model's bow from its nadir cameras' radial lean (:mod:`virtr.reconstruct.bow`):
+    (N, 3) camera centres and viewing directions (site frame), (N,) XMP gimbal pitch."""
     from virtr.reconstruct.bow import MIN_PHOTOS, nadir_bow
 
-    C = np.array([im.projection_center() for im in ims])
-    D = np.array([im.viewing_direction() for im in ims])
-    b = nadir_bow(C, D, pitch_deg)
+    b = nadir_bow(centres_m, directions, pitch_deg)
     if b is None:
         return _grade("nadir_bow", None, BOW_WARN_M, BOW_FAIL_M, "m", f"fewer than "
                       f"{MIN_PHOTOS} photos with a nadir XMP gimbal pitch over a block of 15 m "

@@ -110,6 +110,11 @@ def photo_takeoff_altitudes(meta: dict[str, dict]) -> np.ndarray:
     return v[np.isfinite(v)]
 
 
+def _robust_sd(x: np.ndarray) -> float:
+    """Robust standard deviation (1.4826 median absolute deviation) of (N,) values."""
+    return float(1.4826 * np.median(np.abs(x - np.median(x))))
+
+
 def barometer_offset(meta: dict[str, dict], reference: TakeoffReference) -> BarometerOffset | None:
     """The photos' altitude offset against ``reference``, or None with fewer than
     :data:`MIN_PHOTOS` photos carrying an altitude and a RelativeAltitude."""
@@ -117,7 +122,7 @@ def barometer_offset(meta: dict[str, dict], reference: TakeoffReference) -> Baro
     if len(t) < MIN_PHOTOS:
         return None
     med = float(np.median(t))
-    spread = float(1.4826 * np.median(np.abs(t - med)))
+    spread = _robust_sd(t)
     return BarometerOffset(med - reference.alt_m, med, spread, len(t), reference)
 
 
@@ -177,7 +182,7 @@ def ground_altitude_check(
     if ok.sum() >= MIN_PHOTOS:
         takeoff_z = C[ok, 2] - rel[ok]
         model_alt, what = float(np.median(takeoff_z)) + origin_alt_m, "take-off"
-        drift_sd = float(1.4826 * np.median(np.abs(takeoff_z - np.median(takeoff_z))))
+        drift_sd = _robust_sd(takeoff_z)
     elif np.isfinite(g).sum() >= MIN_PHOTOS:
         model_alt, what = float(np.nanmedian(g)) + origin_alt_m, "ground below the cameras"
     else:
