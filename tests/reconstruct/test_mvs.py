@@ -1,11 +1,12 @@
 """The ``mvs`` dense backend on a synthetic, exactly known scene (textured plane + 2 m box seen
 by four nadir cameras at 15 m, rendered by virtr.survey; poses known, no SfM)."""
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
-from mvs_scene import camera, make_site, poses, render, true_height
+from mvs_scene import HEIGHT_M, camera, make_site, poses, render, true_height
 
 from virtr.core.errors import ConfigError, DataError
 from virtr.reconstruct.mvs import MvsConfig, read_sfm_model, run_mvs
@@ -46,13 +47,15 @@ def _shared(views, xyz, i, j):
 
 @pytest.mark.parametrize(("i", "j"), [(0, 1), (1, 0), (1, 3), (0, 2)])
 def test_sgbm_depth_matches_the_rendered_truth(scene, views, i, j):
-    """Horizontal, mirrored and vertical epipolar layouts all give depth within 0.4 %."""
+    """Horizontal, mirrored and vertical epipolar layouts all give depth within 0.4 %, over
+    more than 68 % of the view: SGBM's unmatched left border is padded off (without the pad
+    the valid shares were 0.63-0.78, now 0.71-0.86)."""
     _, depth_true = scene
     vs, xyz = views
     d, info = pair_depth(vs[i], vs[j], _shared(vs, xyz, i, j), FAST)
     ok = (d > 0) & (depth_true[i] > 0)
     rel = np.abs(d[ok] - depth_true[i][ok]) / depth_true[i][ok]
-    assert info["valid"] > 0.55, info
+    assert info["valid"] > 0.68, info
     assert np.median(rel) < 0.004, (info, np.median(rel))
     assert np.percentile(rel, 90) < 0.012
 
@@ -172,3 +175,28 @@ def test_camera_models_and_config_checks():
     with pytest.raises(ConfigError, match="image_scale"):
         MvsConfig(image_scale=2.0)
     assert Path(__file__).is_file()
+
+
+def test_the_search_reaches_what_stands_on_the_ground(scene, views):
+    """A pair whose shared sparse points all lie on the ground still finds the 2 m box's top:
+    the depth range is widened by ``depth_stretch`` (the box top is 13 % nearer than the
+    ground, 14 px more disparity on this 6 m baseline), not by a few pixels; with no stretch
+    it is cut off."""
+    _, depth_true = scene
+    vs, xyz = views
+    shared = _shared(vs, xyz, 0, 2)
+    ground = shared[shared[:, 2] < 0.5]
+    assert len(ground) >= 20
+    top = (depth_true[0] > 0) & (depth_true[0] < HEIGHT_M - 1.0)
+    assert top.sum() > 500
+
+    def right(d: np.ndarray) -> float:
+        """Share of the box top with a depth within 1 % of the truth."""
+        ok = top & (d > 0)
+        ok[ok] = np.abs(d[ok] - depth_true[0][ok]) < 0.01 * depth_true[0][ok]
+        return ok.sum() / top.sum()
+
+    d, info = pair_depth(vs[0], vs[2], ground, FAST)
+    assert right(d) > 0.6, info
+    d0, info0 = pair_depth(vs[0], vs[2], ground, dataclasses.replace(FAST, depth_stretch=0.0))
+    assert right(d0) < 0.2, info0

@@ -71,6 +71,15 @@ class MvsConfig:
     """Lucas-Kanade refinement steps of the SGBM disparity (removes SGBM's pull towards whole
     pixels); 0 keeps SGBM's own sub-pixel estimate."""
 
+    depth_stretch: float = 0.25
+    """The disparity search covers the depths of the pair's shared sparse points (1st to 99th
+    percentile along the rectified axis) widened by this fraction either way: from
+    ``(1 - depth_stretch)`` times the nearest to ``(1 + depth_stretch)`` times the farthest
+    (COLMAP's patch-match stereo widens its per-image depth range by the same 25 %). Sparse
+    points lie mostly on the textured ground, so a range fitted to them alone cuts off what
+    stands on it: on the realistic parking survey (nadir 20 m, obliques 15 m) a 4 px margin
+    kept 0.4 % of the walls 2-4 m high."""
+
     max_disparities: int = 320
     """Cap on the SGBM disparity search range, pixels of the rectified (scaled) image."""
 
@@ -131,6 +140,8 @@ class MvsConfig:
             p.append(f"sgbm_mode must be one of {SGBM_MODES}")
         if not 0 <= self.subpixel_iterations <= 10:
             p.append("subpixel_iterations must be in 0..10")
+        if not 0 <= self.depth_stretch < 1:
+            p.append("depth_stretch must be in [0, 1)")
         if self.max_disparities < 16:
             p.append("max_disparities must be >= 16")
         if not 0 < self.depth_tolerance < 0.5:

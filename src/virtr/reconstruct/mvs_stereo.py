@@ -8,8 +8,9 @@ virtr's SfM writes the model already georegistered).
 
 :func:`pair_depth` is the two-view step: rectify the pair with ``cv2.stereoRectify``, turn
 vertical or mirrored epipolar geometry into OpenCV's left/right layout (transpose / flip), run
-``StereoSGBM`` over the disparity range the shared sparse points predict, and map the disparity
-back to a depth map on the reference view's own pixel grid.
+``StereoSGBM`` over the disparity range of the shared sparse points' depths widened by
+``MvsConfig.depth_stretch``, with SGBM's unmatched left border padded off, and map the
+disparity back to a depth map on the reference view's own pixel grid.
 """
 
 from __future__ import annotations
@@ -231,6 +232,13 @@ def _sgbm(config: MvsConfig, width_px: int, min_disp: int, num_disp: int):
     )
 
 
+def _pad_left(img: np.ndarray, columns: int) -> np.ndarray:
+    """``img`` with ``columns`` black columns added on its left (SGBM's unmatched border)."""
+    import cv2
+
+    return cv2.copyMakeBorder(img, 0, 0, columns, 0, cv2.BORDER_CONSTANT, value=0)
+
+
 def rotated_180(v: View) -> View:
     """The same view with its image turned by 180 deg (camera rolled about its optical axis),
     so that stereo with a view from the opposite flight direction rectifies without a 90 deg
@@ -315,24 +323,29 @@ def pair_depth(
         left, right = left.T.copy(), right.T.copy()
     if flip:
         left, right = left[:, ::-1].copy(), right[:, ::-1].copy()
-    # disparity range of the shared sparse points, with a margin
+    # disparity range: the shared sparse points' depths widened by depth_stretch, 2 px pad
     X1 = (vi.R_cam_site @ shared_xyz_m.T).T + vi.t_cam_site
     z_rect = (R1 @ X1.T)[2]
-    d = np.abs(shift) / z_rect[z_rect > 0]
+    z_rect = z_rect[z_rect > 0]
     info = {"vertical": bool(vertical), "flip": bool(flip), "baseline_m": float(np.linalg.norm(T))}
-    if len(d) < 5:
+    if len(z_rect) < 5:
         return np.zeros((H, W), np.float32), dict(info, valid=0.0, reason="no sparse range")
-    lo, hi = np.percentile(d, [1, 99])
-    margin = 0.3 * (hi - lo) + 4.0
-    min_disp = max(0, int(np.floor(lo - margin)))
-    num_disp = int(np.ceil((hi + margin - min_disp) / 16.0)) * 16
-    room = (left.shape[1] - min_disp - 8) // 16 * 16  # SGBM needs min + num < image width
-    num_disp = int(min(max(16, num_disp), config.max_disparities, room))
-    if num_disp < 16:
+    z_near, z_far = np.percentile(z_rect, [1, 99])
+    lo = np.abs(shift) / (z_far * (1.0 + config.depth_stretch)) - 2.0
+    hi = np.abs(shift) / (z_near * (1.0 - config.depth_stretch)) + 2.0
+    min_disp = max(0, int(np.floor(lo)))
+    num_disp = int(min(max(16, int(np.ceil((hi - min_disp) / 16.0)) * 16), config.max_disparities))
+    if min_disp >= left.shape[1]:
         return np.zeros((H, W), np.float32), dict(info, valid=0.0, reason="disparity > width")
-    disp = _sgbm(config, left.shape[1], min_disp, num_disp).compute(left, right)
+    # SGBM leaves its first min + num columns without a disparity: pad them on, crop them off
+    # (else a pair with a disparity range near the image width, such as a forward view's
+    # 12-100 m on a vertical layout, keeps no pixel at all)
+    pad = min_disp + num_disp
+    sgbm = _sgbm(config, left.shape[1], min_disp, num_disp)
+    disp = sgbm.compute(_pad_left(left, pad), _pad_left(right, pad))[:, pad:]
     disp = disp.astype(np.float32) / 16.0
-    disp[disp < min_disp] = 0.0
+    # a pixel matched into the padding (x - d < 0) has no partner in the right image
+    disp[(disp < min_disp) | (disp > np.arange(disp.shape[1], dtype=np.float32))] = 0.0
     if config.subpixel_iterations:
         disp = refine_disparity(left, right, disp, config.subpixel_iterations)
     if flip:
