@@ -6,7 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mvs_scene import HEIGHT_M, camera, make_site, poses, render, true_height
+from mvs_scene import (
+    BOX_CENTRE_XY,
+    BOX_HALF_M,
+    HEIGHT_M,
+    camera,
+    make_site,
+    poses,
+    render,
+    true_height,
+)
 
 from virtr.core.errors import ConfigError, DataError
 from virtr.reconstruct.mvs import MvsConfig, read_sfm_model, run_mvs
@@ -200,3 +209,60 @@ def test_the_search_reaches_what_stands_on_the_ground(scene, views):
     assert right(d) > 0.6, info
     d0, info0 = pair_depth(vs[0], vs[2], ground, dataclasses.replace(FAST, depth_stretch=0.0))
     assert right(d0) < 0.2, info0
+
+
+def _forward_view(name: str, x_m: float, z_m: float, pitch_deg: float = 25.0):
+    """A view of the test scene looking along +x, pitched down, and its rendered z-depth."""
+    from mvs_scene import scene_mesh
+
+    from virtr.reconstruct.mvs_stereo import normalise_texture
+    from virtr.survey import RenderConfig, SurveyRenderer
+
+    cam = camera()
+    c, s = np.cos(np.radians(pitch_deg)), np.sin(np.radians(pitch_deg))
+    R_site_cam = np.column_stack([[0.0, -1.0, 0.0], [-s, 0.0, -c], [c, 0.0, -s]])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R_site_cam, (x_m, 0.0, z_m)
+    img, t_hit = SurveyRenderer(scene_mesh(0), RenderConfig(ambient=1.0)).render(
+        cam, T, return_depth=True
+    )
+    depth = np.where(np.isfinite(t_hit), t_hit * cam.ray_directions()[..., 2], 0.0)
+    K = np.array([[cam.fx, 0, cam.cx - 0.5], [0, cam.fy, cam.cy - 0.5], [0, 0, 1.0]])  # OpenCV
+    R = R_site_cam.T
+    view = View(name, K, R, -R @ T[:3, 3], img, normalise_texture(img, 6.0))
+    return view, depth
+
+
+def test_a_forward_pass_pair_rectifies_along_its_vertical_baseline():
+    """A forward-looking pass flown at 5 m and 10 m: the pair one above the other (a baseline
+    25 deg out of the image plane, along the image's vertical) rectifies onto a plane
+    parallel to it and finds the box's face 12 m ahead (a wall: what a forward view is flown
+    for) to about 1 %; the next photo of the same pass (a step along the view, forward
+    motion) is refused. (The ground, seen at a grazing angle, slants so fast along these
+    epipolar lines that SGBM's square blocks mostly fail on it; the consistency filter and
+    the nadir views are there for the ground.)"""
+    from virtr.reconstruct.mvs_fusion import backproject
+
+    v5, depth5 = _forward_view("low", -12.0, 5.0)
+    v10, _ = _forward_view("high", -12.0, 10.0)
+    ahead, _ = _forward_view("ahead", -7.0, 5.0)
+    rng = np.random.default_rng(0)
+    ground = np.c_[rng.uniform(-5, 15, (400, 2)) * [1, 0.5], np.zeros(400)]
+    ground[:, 2] = true_height(ground[:, :2])
+    X, idx, _ = backproject(depth5.astype(np.float32), v5.K, v5.R_cam_site, v5.t_cam_site)
+    west_face = BOX_CENTRE_XY[0] - BOX_HALF_M
+    on_face = (np.abs(X[:, 0] - west_face) < 0.15) & (X[:, 2] > 0.2) & (X[:, 2] < 1.8)
+    face = np.zeros(depth5.size, bool)
+    face[idx[on_face & (np.abs(X[:, 1]) < BOX_HALF_M - 0.1)]] = True
+    face = face.reshape(depth5.shape)
+    assert face.sum() > 1000
+    d, info = pair_depth(v5, v10, ground, FAST)
+    assert info["tilt_deg"] == pytest.approx(25.0, abs=0.1)
+    found = face & (d > 0)
+    assert found.sum() / face.sum() > 0.6, info
+    rel = (d[found] - depth5[found]) / depth5[found]
+    assert abs(np.median(rel)) < 0.01 and np.median(np.abs(rel)) < 0.02, np.percentile(
+        rel, [10, 50, 90]
+    )
+    d_fwd, info_fwd = pair_depth(v5, ahead, ground, FAST)
+    assert info_fwd["reason"] == "forward motion" and not np.any(d_fwd > 0)

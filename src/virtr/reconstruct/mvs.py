@@ -6,9 +6,10 @@ Recipe of :func:`run_mvs`:
    photo: resize by ``image_scale``, undistort (radial / OpenCV models), contrast-normalise;
 2. choose stereo partners from the sparse points' co-visibility: shared points, median
    triangulation angle and optical-axis angle (:func:`~virtr.reconstruct.mvs_stereo.choose_pairs`);
-3. per reference view and partner: ``cv2.stereoRectify``, ``StereoSGBM`` over the disparity
-   range of the shared sparse points' depths widened by ``depth_stretch``, disparity -> depth
-   on the view's own pixel grid; the pair depths of a view are merged where they agree;
+3. per reference view and partner: rectification onto a plane parallel to the baseline,
+   ``StereoSGBM`` over the disparity range of the shared sparse points' depths widened by
+   ``depth_stretch``, disparity -> depth on the view's own pixel grid; the pair depths of a
+   view are merged where they agree;
 4. multi-view consistency: keep a pixel's 3D point only if >= ``min_consistent_views`` of its
    neighbour views' depth maps agree within ``depth_tolerance`` (relative); move it by their
    mean depth ratio;

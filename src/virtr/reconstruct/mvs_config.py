@@ -45,6 +45,12 @@ class MvsConfig:
     max_view_angle_deg: float = 45.0
     """Largest angle between the optical axes of a pair, degrees (rectification distortion)."""
 
+    max_baseline_tilt_deg: float = 40.0
+    """Largest angle between a pair's baseline and either view's image plane, degrees. A
+    pair rectifies onto a plane parallel to its baseline; a step along the optical axis (a
+    forward-looking pass's consecutive photos: the epipole inside the image) cannot, so
+    such a pair is not used."""
+
     local_contrast_sigma_px: float = 6.0
     """Gaussian sigma, pixels of the scaled image, of the local contrast normalisation applied
     before SGBM (subtract the local mean, divide by the local std): lifts weak texture such as
@@ -83,8 +89,13 @@ class MvsConfig:
     max_disparities: int = 320
     """Cap on the SGBM disparity search range, pixels of the rectified (scaled) image."""
 
-    depth_tolerance: float = 0.01
-    """Relative depth difference within which two views agree (0.01 = 1 % of the depth)."""
+    depth_tolerance: float = 0.005
+    """Relative depth difference within which two views agree (0.005 = 0.5 % of the depth).
+    On the realistic parking survey, once the forward passes' walls are matched (10-30 m away
+    on a 5 m baseline: a wider scatter than the nadir ground's), 1 % kept 46 % of the walls
+    at 10.5 / 40 cm median / p90 and the whole cloud at 3.0 / 9.3 cm; 0.75 %: 43 %, 2.9 /
+    7.8 cm; 0.5 %: 38 % of the walls at 8.2 / 29 cm, the cloud at 2.8 / 6.1 cm (offset
+    removed)."""
 
     min_consistent_views: int = 2
     """Keep a pixel's 3D point only if >= this many other views' depth maps agree with it."""
@@ -132,6 +143,8 @@ class MvsConfig:
             p.append("need 0 < min_triangulation_angle_deg < max_triangulation_angle_deg < 90")
         if not 0 < self.max_view_angle_deg < 90:
             p.append("max_view_angle_deg must be in (0, 90)")
+        if not 0 < self.max_baseline_tilt_deg < 90:
+            p.append("max_baseline_tilt_deg must be in (0, 90)")
         if self.local_contrast_sigma_px < 0:
             p.append("local_contrast_sigma_px must be >= 0")
         if self.sgbm_block_size < 3 or self.sgbm_block_size % 2 == 0:

@@ -6,9 +6,10 @@ point (upper-left pixel centre at (0.5, 0.5)) is shifted by -0.5 px when read. C
 x right, y down, z forward; ``X_cam = R_cam_site @ X_site + t_cam_site`` (metres, site ENU:
 virtr's SfM writes the model already georegistered).
 
-:func:`pair_depth` is the two-view step: rectify the pair with ``cv2.stereoRectify``, turn
-vertical or mirrored epipolar geometry into OpenCV's left/right layout (transpose / flip), run
-``StereoSGBM`` over the disparity range of the shared sparse points' depths widened by
+:func:`pair_depth` is the two-view step: rectify the pair onto a common image plane parallel
+to its baseline (:func:`rectify`, Fusiello's construction: any layout, horizontal, vertical or
+diagonal, becomes OpenCV's left/right one; a pair stepping along the optical axis is refused),
+run ``StereoSGBM`` over the disparity range of the shared sparse points' depths widened by
 ``MvsConfig.depth_stretch``, with SGBM's unmatched left border padded off, and map the
 disparity back to a depth map on the reference view's own pixel grid.
 """
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from virtr.core.errors import DataError
+from virtr.core.errors import DataError, InputError
 from virtr.reconstruct.mvs_config import MvsConfig
 
 _DIST = {  # COLMAP camera model -> (fx, fy, cx, cy indices, OpenCV distortion indices)
@@ -166,7 +167,8 @@ def choose_pairs(views: list[View], xyz_by_id: dict[int, np.ndarray], config: Mv
     """Pick stereo partners from the sparse co-visibility (shared points, angle, view angle).
 
     A pair qualifies with >= ``min_shared_points`` shared points, a median triangulation angle
-    in [min, max] and optical axes within ``max_view_angle_deg``; its score is
+    in [min, max], optical axes within ``max_view_angle_deg`` and a baseline within
+    ``max_baseline_tilt_deg`` of both image planes (not forward motion); its score is
     ``shared * min(1, angle / 10 deg)``. The check views of a view are its partners, then
     the views within ``max_view_angle_deg`` by shared points. Returns a :class:`PairChoice`.
     """
@@ -190,6 +192,8 @@ def choose_pairs(views: list[View], xyz_by_id: dict[int, np.ndarray], config: Mv
                 break
             view_angle = np.degrees(np.arccos(np.clip(axes[i] @ axes[j], -1, 1)))
             if view_angle > config.max_view_angle_deg:
+                continue
+            if baseline_tilt_deg(vi, views[j]) > config.max_baseline_tilt_deg:
                 continue
             common = np.intersect1d(vi.point_ids, views[j].point_ids, assume_unique=True)
             X = P[np.searchsorted(ids, common)]
@@ -239,16 +243,89 @@ def _pad_left(img: np.ndarray, columns: int) -> np.ndarray:
     return cv2.copyMakeBorder(img, 0, 0, columns, 0, cv2.BORDER_CONSTANT, value=0)
 
 
-def rotated_180(v: View) -> View:
-    """The same view with its image turned by 180 deg (camera rolled about its optical axis),
-    so that stereo with a view from the opposite flight direction rectifies without a 90 deg
-    turn of both images."""
-    Hh, Ww = v.shape
-    K = v.K.copy()
-    K[0, 2], K[1, 2] = (Ww - 1) - K[0, 2], (Hh - 1) - K[1, 2]
-    flip = np.diag([-1.0, -1.0, 1.0])
-    return View(v.name, K, flip @ v.R_cam_site, flip @ v.t_cam_site, v.rgb[::-1, ::-1],
-                np.ascontiguousarray(v.texture[::-1, ::-1]), v.point_ids)  # fmt: skip
+MAX_RECTIFIED_SIZE = 2.5
+"""A rectified image is at most this many times the photo's larger side along each axis (a
+pair near ``max_baseline_tilt_deg`` stretches the view's far corners)."""
+
+
+@dataclass(frozen=True)
+class Rectification:
+    """A common image plane for two views, parallel to their baseline (Fusiello et al., "A
+    compact algorithm for rectification of stereo pairs", 2000).
+
+    Its x axis runs along the baseline from the reference view to the partner, its z axis is
+    the mean of the two optical axes made orthogonal to it, so a point at rectified depth Z
+    has disparity ``x_ref - x_partner = shift / Z`` on the same row of both images.
+
+    Attributes:
+        R_rect_site: (3, 3) rotation site -> rectified camera.
+        K: (3, 3) pinhole intrinsics of both rectified images, pixels.
+        size: (W, H) of the rectified images, pixels.
+        shift: focal length times baseline, pixel metres.
+        tilt_deg: the larger angle of the baseline out of either view's image plane, degrees.
+    """
+
+    R_rect_site: np.ndarray
+    K: np.ndarray
+    size: tuple[int, int]
+    shift: float
+    tilt_deg: float
+
+    def rotation_from(self, v: View) -> np.ndarray:
+        """(3, 3) rotation from view ``v``'s camera frame to the rectified frame."""
+        return self.R_rect_site @ v.R_cam_site.T
+
+    def warp(self, v: View, image: np.ndarray) -> np.ndarray:
+        """``image`` (on ``v``'s pixel grid) resampled onto the rectified grid (0 outside)."""
+        import cv2
+
+        mx, my = cv2.initUndistortRectifyMap(
+            v.K, None, self.rotation_from(v), self.K, self.size, cv2.CV_32FC1
+        )
+        return cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderValue=0)
+
+
+def baseline_tilt_deg(vi: View, vj: View) -> float:
+    """The larger angle, degrees, between the baseline and either view's image plane: 0 for
+    a sideways step, 90 for a step along the optical axis (forward motion, whose epipole lies
+    in the image and cannot be rectified)."""
+    b = vj.centre_m - vi.centre_m
+    b = b / max(float(np.linalg.norm(b)), 1e-12)
+    s = max(abs(float(b @ vi.R_cam_site[2])), abs(float(b @ vj.R_cam_site[2])))
+    return float(np.degrees(np.arcsin(min(1.0, s))))
+
+
+def rectify(vi: View, vj: View) -> Rectification:
+    """The :class:`Rectification` of reference view ``vi`` and partner ``vj``; its image
+    spans the reference view's pixels (at most :data:`MAX_RECTIFIED_SIZE` times its size).
+
+    Raises:
+        InputError: the two views share a centre (no baseline).
+    """
+    b = vj.centre_m - vi.centre_m
+    baseline = float(np.linalg.norm(b))
+    if not baseline > 1e-9:
+        raise InputError(f"views {vi.name} and {vj.name} share a centre: no stereo baseline")
+    x = b / baseline
+    z = vi.R_cam_site[2] + vj.R_cam_site[2]
+    y = np.cross(z, x)
+    if not np.linalg.norm(y) > 1e-9:  # mean axis along the baseline: take vi's own
+        y = np.cross(vi.R_cam_site[2], x)
+    y /= np.linalg.norm(y)
+    R = np.stack([x, y, np.cross(x, y)])
+    f = float(np.mean([vi.K[0, 0], vi.K[1, 1], vj.K[0, 0], vj.K[1, 1]]))
+    H, W = vi.shape
+    uv1 = np.array([[0, 0, 1], [W - 1, 0, 1], [0, H - 1, 1], [W - 1, H - 1, 1]], np.float64)
+    rays = (R @ vi.R_cam_site.T @ np.linalg.inv(vi.K) @ uv1.T).T
+    rays = rays[rays[:, 2] > 1e-6]
+    xy = f * rays[:, :2] / rays[:, 2:3]
+    centre = f * (R @ vi.R_cam_site[2])[:2] / max(float(R[2] @ vi.R_cam_site[2]), 1e-6)
+    half = MAX_RECTIFIED_SIZE * max(H, W) / 2.0
+    lo = np.maximum(xy.min(axis=0) if len(xy) else centre - half, centre - half)
+    hi = np.minimum(xy.max(axis=0) if len(xy) else centre + half, centre + half)
+    size = tuple(int(v) for v in np.ceil(hi - lo).astype(int) + 1)
+    K = np.array([[f, 0.0, -lo[0]], [0.0, f, -lo[1]], [0.0, 0.0, 1.0]])
+    return Rectification(R, K, (size[0], size[1]), f * baseline, baseline_tilt_deg(vi, vj))
 
 
 def refine_disparity(
@@ -302,62 +379,44 @@ def pair_depth(
     import cv2
 
     H, W = vi.shape
-    R = vj.R_cam_site @ vi.R_cam_site.T
-    if R[0, 0] + R[1, 1] < 0:  # rolled > 90 deg (e.g. opposite flight lines): turn vj around
-        vj = rotated_180(vj)
-        R = vj.R_cam_site @ vi.R_cam_site.T
-    T = vj.t_cam_site - R @ vi.t_cam_site
-    zero = np.zeros(5)
-    R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(
-        vi.K, zero, vj.K, zero, (W, H), R, T.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY, alpha=1
-    )
-    m1 = cv2.initUndistortRectifyMap(vi.K, None, R1, P1, (W, H), cv2.CV_32FC1)
-    m2 = cv2.initUndistortRectifyMap(vj.K, None, R2, P2, (W, H), cv2.CV_32FC1)
-    left = cv2.remap(vi.texture, *m1, cv2.INTER_LINEAR, borderValue=0)
-    right = cv2.remap(vj.texture, *m2, cv2.INTER_LINEAR, borderValue=0)
-    vertical = abs(P2[1, 3]) > abs(P2[0, 3])
-    axis = 1 if vertical else 0
-    shift = P2[axis, 3]  # f * baseline (signed); disparity d = x1 - x2 = -shift / Z_rect
-    flip = shift > 0
-    if vertical:
-        left, right = left.T.copy(), right.T.copy()
-    if flip:
-        left, right = left[:, ::-1].copy(), right[:, ::-1].copy()
+    tilt = baseline_tilt_deg(vi, vj)
+    info = {"baseline_m": float(np.linalg.norm(vj.centre_m - vi.centre_m)), "tilt_deg": tilt}
+    if tilt > config.max_baseline_tilt_deg:
+        return np.zeros((H, W), np.float32), dict(info, valid=0.0, reason="forward motion")
+    rect = rectify(vi, vj)
+    left, right = rect.warp(vi, vi.texture), rect.warp(vj, vj.texture)
+    R1 = rect.rotation_from(vi)
+    shift = rect.shift  # f * baseline; disparity d = x_left - x_right = shift / Z_rect
     # disparity range: the shared sparse points' depths widened by depth_stretch, 2 px pad
-    X1 = (vi.R_cam_site @ shared_xyz_m.T).T + vi.t_cam_site
-    z_rect = (R1 @ X1.T)[2]
+    z_rect = (rect.R_rect_site @ (np.asarray(shared_xyz_m).reshape(-1, 3) - vi.centre_m).T)[2]
     z_rect = z_rect[z_rect > 0]
-    info = {"vertical": bool(vertical), "flip": bool(flip), "baseline_m": float(np.linalg.norm(T))}
+    info["rectified_size"] = list(rect.size)
     if len(z_rect) < 5:
         return np.zeros((H, W), np.float32), dict(info, valid=0.0, reason="no sparse range")
     z_near, z_far = np.percentile(z_rect, [1, 99])
-    lo = np.abs(shift) / (z_far * (1.0 + config.depth_stretch)) - 2.0
-    hi = np.abs(shift) / (z_near * (1.0 - config.depth_stretch)) + 2.0
+    lo = shift / (z_far * (1.0 + config.depth_stretch)) - 2.0
+    hi = shift / (z_near * (1.0 - config.depth_stretch)) + 2.0
     min_disp = max(0, int(np.floor(lo)))
     num_disp = int(min(max(16, int(np.ceil((hi - min_disp) / 16.0)) * 16), config.max_disparities))
     if min_disp >= left.shape[1]:
         return np.zeros((H, W), np.float32), dict(info, valid=0.0, reason="disparity > width")
     # SGBM leaves its first min + num columns without a disparity: pad them on, crop them off
     # (else a pair with a disparity range near the image width, such as a forward view's
-    # 12-100 m on a vertical layout, keeps no pixel at all)
+    # 12-100 m, keeps few pixels)
     pad = min_disp + num_disp
-    sgbm = _sgbm(config, left.shape[1], min_disp, num_disp)
+    sgbm = _sgbm(config, W, min_disp, num_disp)
     disp = sgbm.compute(_pad_left(left, pad), _pad_left(right, pad))[:, pad:]
     disp = disp.astype(np.float32) / 16.0
     # a pixel matched into the padding (x - d < 0) has no partner in the right image
     disp[(disp < min_disp) | (disp > np.arange(disp.shape[1], dtype=np.float32))] = 0.0
     if config.subpixel_iterations:
         disp = refine_disparity(left, right, disp, config.subpixel_iterations)
-    if flip:
-        disp = disp[:, ::-1]
-    if vertical:
-        disp = disp.T
-    disp = np.ascontiguousarray(disp)
+    P1 = rect.K
     # each pixel of vi -> its rectified position; sample the disparity there
     U, V = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
     uv1 = np.stack([U, V, np.ones_like(U)], axis=-1).reshape(-1, 3)
     rays = uv1 @ (R1 @ np.linalg.inv(vi.K)).T  # rectified-frame rays with z_cam = 1
-    pr = rays @ P1[:, :3].T
+    pr = rays @ P1.T
     mapx = (pr[:, 0] / pr[:, 2]).reshape(H, W).astype(np.float32)
     mapy = (pr[:, 1] / pr[:, 2]).reshape(H, W).astype(np.float32)
     valid = (disp > 0).astype(np.float32)
@@ -365,8 +424,9 @@ def pair_depth(
     full = cv2.remap(valid, mapx, mapy, cv2.INTER_LINEAR, borderValue=0) > 0.999
     near = cv2.remap(disp, mapx, mapy, cv2.INTER_NEAREST, borderValue=0)
     ok = full & (np.abs(dval - near) < 1.0) & (dval > 0)
-    depth = np.zeros((H, W), np.float32)
     rz = rays[:, 2].reshape(H, W)
-    depth[ok] = (np.abs(shift) / dval[ok]) / rz[ok]
+    ok &= rz > 1e-6  # a ray behind the rectified camera has no rectified pixel
+    depth = np.zeros((H, W), np.float32)
+    depth[ok] = (shift / dval[ok]) / rz[ok]
     info.update(valid=float(ok.mean()), min_disparity=min_disp, num_disparities=num_disp)
     return depth, info
