@@ -174,7 +174,8 @@ def fit(
         if np.sum(c_cnt >= 20) >= 5:
             cm = c_med[c_cnt >= 20]
             tile_offsets[SemanticLabel(int(k)).name.lower()] = {
-                "median_m": float(np.median(cm)), "std_m": float(np.std(cm))}  # fmt: skip
+                "median_m": float(np.median(cm)), "std_m": float(np.std(cm)),
+                "robust_std_m": float(1.4826 * np.median(np.abs(cm - np.median(cm))))}  # fmt: skip
     dmask = ok
     if drift_class is not None:
         cls = ok & (labels == int(SemanticLabel[drift_class.upper()]))

@@ -12,11 +12,12 @@ parameters come from a measured reconstruction, and cites the run that measured 
   (``virtr survey --realism drone``, density 0.05) as virtr reconstructs it now (OPENCV lens
   model, principal point freed with the focal length, barometer offset against the take-off
   altitude, GLS under the drifting GNSS bias), fitted against the truth by
-  ``benchmarks/fit_recon_error_model.py``. Surface noise per class (roads 1.1 cm, the ground's
-  5 m tiles 5 cm, cars 10 cm), a smooth drift (6 cm vertical over a 135 m wavelength, 14 cm
-  horizontal on the few walls and car sides left), no significant scale, holes per class (the
-  MVS loses roofs, poles and 40 % of the cars) and 0.4 % floaters. The map's common offset
-  (the GNSS bias' 0.38 m) is taken off first: a rigid offset moves map and taught path alike.
+  ``benchmarks/fit_recon_error_model.py``. Surface noise per class (roads 0.8 cm, the ground's
+  5 m tiles 4.8 cm, cars 7 cm, walls 9 cm), a smooth drift (6 cm vertical over a 134 m
+  wavelength, 18 cm horizontal on walls, car sides and curbs), no significant scale, holes
+  per class (the MVS keeps 38 % of the walls, 15 % of the trees, 10 % of the roofs, 65 % of
+  the cars) and 0.7 % floaters. The map's common offset (the GNSS bias' 0.38 m) is taken off
+  first: a rigid offset moves map and taught path alike.
 - ``photogrammetry-simple-radial``: the same survey and pipeline with a one-term lens model
   and the principal point held (virtr's SfM before 2026-12-25, COLMAP's default camera): the
   map bends into a 20 cm bowl (textureless ground 28 cm, roads 2.7 cm, drift 0.27 m / 72 m);
@@ -48,25 +49,31 @@ from virtr.reconstruct.model_config import ModelBackendConfig
 
 PHOTOGRAMMETRY_RUN = (
     "2026-12-25: SfM + MVS of the realistic parking survey (parking seed 0, realism drone "
-    "seed 0, density 0.05) at commit f72144f (OPENCV lens model, principal point freed in the "
-    "final bundle adjustment, the defaults since): `python benchmarks/bench_realistic_survey.py "
-    "--site /work/sites/rsurvey_pp --mvs` on the idle 2-core machine, 6.6 min in all: "
-    "281/290 photos, focal -0.11 % vs the truth, vertical scale -0.20 %, delivered cloud "
-    "3.2 cm median / 8.2 cm p90 from the truth, route completeness 100 %; then `python "
-    "benchmarks/fit_recon_error_model.py --site /work/sites/rsurvey_pp --align offset` (2 M "
-    "of 7.5 M points; the cameras' mean offset from the truth, (+0.27, +0.27, -0.02) m, taken "
-    "off: 2.8 cm median / 6.9 cm p90): noise 1.1 cm (road 1.1, building 1.2, marking 5.3, "
-    "pole 7.1, curb 8.2, car 10.4 cm; ground 0.9 cm within its 5 m tiles, whose offsets "
-    "scatter 5.0 cm robust std, 13 cm plain std with 11 of 428 tiles at the block's west "
-    "edge 15-50 cm off: modelled as 5 cm noise on it); drift, on the roads' 5 m tiles: "
-    "vertical amplitude 0.062 m, wavelength 135 m, horizontal (walls, car sides, curbs) "
-    "0.14 m; scale +0.02 %; floaters 0.4 % at 0.31-1.09 m; holes per class of the surface two "
-    "survey cameras saw (unaligned fit): road 0.6 %, curb 0.2 %, marking 4 %, ground 26 %, "
-    "car 40 %, pole 95 %, building 96 % (the MVS keeps almost nothing above 4 m: roofs 2-18 m "
-    "under a 20 m nadir flight), mean hole radius within 30 m of the route 5.6 m. Before the "
-    "lens model (SIMPLE_RADIAL, principal point held; 2026-12-16, commit 56a4eb3) the same "
-    "survey gave 13.7 cm / 34 cm, a 0.27 m / 72 m drift and a 28 cm ground scatter: that "
-    "preset is the `photogrammetry` of the README's figures measured before 2026-12-25"
+    "seed 0, density 0.05): the SfM of commit f72144f (OPENCV lens model, principal point "
+    "freed in the final bundle adjustment: `python benchmarks/bench_realistic_survey.py "
+    "--site /work/sites/rsurvey_pp --mvs`, 281/290 photos, focal -0.11 % vs the truth, "
+    "vertical scale -0.20 %) and the MVS of commit 2cd93ac (pairs rectified parallel to their "
+    "baseline, so the forward passes' walls are matched; depth tolerance 0.5 %; `python "
+    "benchmarks/bench_realistic_survey.py --site /work/sites/rsurvey_t1 --reuse --mvs`): "
+    "delivered cloud 3.1 cm median / 8.1 cm p90 from the truth, route completeness 100 %; "
+    "then `python benchmarks/fit_recon_error_model.py --site /work/sites/rsurvey_t1 --align "
+    "offset` (2 M of 7.2 M points; the cameras' mean offset from the truth, (+0.27, +0.27, "
+    "-0.02) m, taken off: 2.8 cm median / 6.1 cm p90; noise and holes from this aligned fit, "
+    "where the earlier fits took them from the unaligned one): noise 0.9 cm (road 0.8, curb "
+    "3.4, marking 3.4, pole 6.8, car 7.2, building 9.1, vegetation 11.1 cm; ground 0.8 cm "
+    "within its 5 m tiles, whose offsets scatter 4.8 cm robust std, 5.9 cm plain std: "
+    "modelled as 4.8 cm noise on it); drift, on the roads' 5 m tiles: vertical amplitude "
+    "0.061 m, wavelength 134 m, horizontal (walls, car sides, curbs) 0.18 m; scale +0.03 %; "
+    "floaters 0.7 % at 0.32-1.25 m; holes per class of the surface two survey cameras saw: "
+    "road 0.5 %, curb 1 %, marking 4.5 %, ground 24 %, car 35 %, building 71 % (walls 62 %, "
+    "the walls 2-4 m high 33 %, roofs 90 %: 2-18 m under a 20 m nadir flight), vegetation "
+    "85 %, pole 91 %; mean hole radius within 30 m of the route 5.7 m. The MVS before the "
+    "new rectification (commit f72144f's, the same SfM) kept 2.4 % of the walls (the "
+    "forward passes' pairs gave no depth): building holes 96 %, pole 95 %, trees not "
+    "modelled, noise building 1.2 cm on the roofs left. Before the lens model (SIMPLE_RADIAL, "
+    "principal point held; 2026-12-16, commit 56a4eb3) the same survey gave 13.7 cm / 34 cm, "
+    "a 0.27 m / 72 m drift and a 28 cm ground scatter: that preset is the `photogrammetry` "
+    "of the README's figures measured before 2026-12-25"
 )
 """The run the ``photogrammetry`` preset was fitted from (command, date, figures)."""
 
@@ -120,14 +127,23 @@ IDEAL_RUN = (
 """Where the ``ideal`` preset comes from."""
 
 _PHOTOGRAMMETRY_NOISE = (
-    ("road", 0.011),
-    ("ground", 0.05),
-    ("building", 0.012),
-    ("marking", 0.053),
-    ("pole", 0.071),
-    ("curb", 0.082),
-    ("car", 0.104),
+    ("road", 0.008),
+    ("ground", 0.048),
+    ("curb", 0.034),
+    ("marking", 0.034),
+    ("pole", 0.068),
+    ("car", 0.072),
+    ("building", 0.091),
+    ("vegetation", 0.111),
 )
+
+_PHOTOGRAMMETRY_DRIFT: dict[str, float] = {
+    "drift_amplitude_m": 0.061,
+    "drift_horizontal_ratio": 2.9,
+    "drift_wavelength_m": 134.0,
+    "scale_error": 0.0,
+}
+"""The photogrammetry map's smooth drift and scale (shared by the ``nerf`` preset)."""
 
 _SIMPLE_RADIAL_NOISE = (
     ("road", 0.027),
@@ -143,24 +159,23 @@ ERROR_PRESETS: dict[str, ModelBackendConfig] = {
     "ideal": ModelBackendConfig(preset="ideal"),
     "photogrammetry": ModelBackendConfig(
         preset="photogrammetry",
-        noise_sigma_m=0.011,
+        noise_sigma_m=0.009,
         noise_by_class_m=_PHOTOGRAMMETRY_NOISE,
-        drift_amplitude_m=0.062,
-        drift_horizontal_ratio=2.3,
-        drift_wavelength_m=135.0,
-        scale_error=0.0,
+        **_PHOTOGRAMMETRY_DRIFT,
         hole_fraction=0.0,
         hole_fraction_by_class=(
-            ("road", 0.006),
-            ("marking", 0.04),
-            ("ground", 0.26),
-            ("car", 0.40),
-            ("pole", 0.95),
-            ("building", 0.96),
+            ("road", 0.005),
+            ("curb", 0.01),
+            ("marking", 0.045),
+            ("ground", 0.24),
+            ("car", 0.35),
+            ("building", 0.71),
+            ("vegetation", 0.85),
+            ("pole", 0.91),
         ),
-        hole_radius_m=5.6,
-        floater_fraction=0.004,
-        floater_offset_m=(0.31, 1.09),
+        hole_radius_m=5.7,
+        floater_fraction=0.007,
+        floater_offset_m=(0.32, 1.25),
     ),
     "photogrammetry-simple-radial": ModelBackendConfig(
         preset="photogrammetry-simple-radial",
@@ -186,10 +201,7 @@ ERROR_PRESETS: dict[str, ModelBackendConfig] = {
     "nerf": ModelBackendConfig(
         preset="nerf",
         noise_sigma_m=0.29,
-        drift_amplitude_m=0.062,
-        drift_horizontal_ratio=2.3,
-        drift_wavelength_m=135.0,
-        scale_error=0.0,
+        **_PHOTOGRAMMETRY_DRIFT,  # nerfstudio trains on virtr's SfM poses
         floater_fraction=0.53,
         floater_offset_m=(0.5, 2.05),
     ),
