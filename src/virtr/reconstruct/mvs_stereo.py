@@ -262,14 +262,12 @@ class Rectification:
         K: (3, 3) pinhole intrinsics of both rectified images, pixels.
         size: (W, H) of the rectified images, pixels.
         shift: focal length times baseline, pixel metres.
-        tilt_deg: the larger angle of the baseline out of either view's image plane, degrees.
     """
 
     R_rect_site: np.ndarray
     K: np.ndarray
     size: tuple[int, int]
     shift: float
-    tilt_deg: float
 
     def rotation_from(self, v: View) -> np.ndarray:
         """(3, 3) rotation from view ``v``'s camera frame to the rectified frame."""
@@ -325,7 +323,7 @@ def rectify(vi: View, vj: View) -> Rectification:
     hi = np.minimum(xy.max(axis=0) if len(xy) else centre + half, centre + half)
     size = tuple(int(v) for v in np.ceil(hi - lo).astype(int) + 1)
     K = np.array([[f, 0.0, -lo[0]], [0.0, f, -lo[1]], [0.0, 0.0, 1.0]])
-    return Rectification(R, K, (size[0], size[1]), f * baseline, baseline_tilt_deg(vi, vj))
+    return Rectification(R, K, (size[0], size[1]), f * baseline)
 
 
 def refine_disparity(
@@ -411,12 +409,11 @@ def pair_depth(
     disp[(disp < min_disp) | (disp > np.arange(disp.shape[1], dtype=np.float32))] = 0.0
     if config.subpixel_iterations:
         disp = refine_disparity(left, right, disp, config.subpixel_iterations)
-    P1 = rect.K
     # each pixel of vi -> its rectified position; sample the disparity there
     U, V = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
     uv1 = np.stack([U, V, np.ones_like(U)], axis=-1).reshape(-1, 3)
     rays = uv1 @ (R1 @ np.linalg.inv(vi.K)).T  # rectified-frame rays with z_cam = 1
-    pr = rays @ P1.T
+    pr = rays @ rect.K.T
     mapx = (pr[:, 0] / pr[:, 2]).reshape(H, W).astype(np.float32)
     mapy = (pr[:, 1] / pr[:, 2]).reshape(H, W).astype(np.float32)
     valid = (disp > 0).astype(np.float32)
