@@ -70,7 +70,7 @@ PHOTOGRAMMETRY_RUN = (
     "85 %, pole 91 %; mean hole radius within 30 m of the route 5.7 m. The model with this "
     "preset on that site: 2.3 cm median / 8.6 cm p90 (`virtr reconstruct --backend model "
     "--error-preset photogrammetry`). The MVS before the "
-    "new rectification (commit f72144f's, the same SfM) kept 2.4 % of the walls (the "
+    "new rectification (commit f72144f's, the same SfM) kept 3.5 % of the walls (the "
     "forward passes' pairs gave no depth): building holes 96 %, pole 95 %, trees not "
     "modelled, noise building 1.2 cm on the roofs left. Before the lens model (SIMPLE_RADIAL, "
     "principal point held; 2026-12-16, commit 56a4eb3) the same survey gave 13.7 cm / 34 cm, "
