@@ -266,3 +266,41 @@ def test_a_forward_pass_pair_rectifies_along_its_vertical_baseline():
     )
     d_fwd, info_fwd = pair_depth(v5, ahead, ground, FAST)
     assert info_fwd["reason"] == "forward motion" and not np.any(d_fwd > 0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_rectify_puts_every_point_on_one_row_with_a_positive_disparity(seed):
+    """For two random views looking down (any roll, any baseline direction that is not along
+    the view), a point in front of both lands on the same row of the two rectified images,
+    with disparity ``x_ref - x_partner = shift / Z`` > 0."""
+    from scipy.spatial.transform import Rotation
+
+    from virtr.reconstruct.mvs_stereo import rectify
+
+    rng = np.random.default_rng(seed)
+    cam = camera()
+    K = np.array([[cam.fx, 0, cam.cx - 0.5], [0, cam.fy, cam.cy - 0.5], [0, 0, 1.0]])
+    img = np.zeros((cam.height_px, cam.width_px, 3), np.uint8)
+
+    def view(name: str, centre: np.ndarray) -> View:
+        tilt = Rotation.from_rotvec(np.r_[rng.normal(0, 0.2, 2), 0.0])
+        roll = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi))
+        R_cam_site = (tilt * roll).as_matrix().T @ np.diag([1.0, -1.0, -1.0])
+        return View(name, K, R_cam_site, -R_cam_site @ centre, img, img[..., 0])
+
+    vi = view("i", np.r_[0.0, 0.0, 15.0])
+    vj = view("j", np.r_[rng.uniform(-6, 6, 2), 15.0 + rng.uniform(-2, 2)])
+    r = rectify(vi, vj)
+    X = np.c_[rng.uniform(-5, 5, (50, 2)), rng.uniform(0, 3, 50)]
+    qi = (r.R_rect_site @ (X - vi.centre_m).T).T
+    qj = (r.R_rect_site @ (X - vj.centre_m).T).T
+    pi, pj = (r.K @ (qi / qi[:, 2:3]).T).T, (r.K @ (qj / qj[:, 2:3]).T).T
+    np.testing.assert_allclose(qi[:, 2], qj[:, 2], atol=1e-9)
+    np.testing.assert_allclose(pi[:, 1], pj[:, 1], atol=1e-6)
+    np.testing.assert_allclose(pi[:, 0] - pj[:, 0], r.shift / qi[:, 2], rtol=1e-9)
+    assert r.shift > 0 and np.all(qi[:, 2] > 0)
+    # the reference view's own pixels fall inside the rectified image
+    corners = np.array([[0, 0, 1], [cam.width_px - 1, cam.height_px - 1, 1]], float)
+    rays = (r.rotation_from(vi) @ np.linalg.inv(K) @ corners.T).T
+    px = (r.K @ (rays / rays[:, 2:3]).T).T
+    assert np.all(px[:, :2] > -1) and np.all(px[:, :2] < np.array(r.size) + 1)
