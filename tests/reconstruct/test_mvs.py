@@ -183,6 +183,10 @@ def test_camera_models_and_config_checks():
         MvsConfig(sgbm_block_size=4)
     with pytest.raises(ConfigError, match="image_scale"):
         MvsConfig(image_scale=2.0)
+    with pytest.raises(ConfigError, match="depth_stretch"):
+        MvsConfig(depth_stretch=1.0)
+    with pytest.raises(ConfigError, match="max_baseline_tilt_deg"):
+        MvsConfig(max_baseline_tilt_deg=90.0)
     assert Path(__file__).is_file()
 
 
