@@ -308,3 +308,23 @@ def test_rectify_puts_every_point_on_one_row_with_a_positive_disparity(seed):
     rays = (r.rotation_from(vi) @ np.linalg.inv(K) @ corners.T).T
     px = (r.K @ (rays / rays[:, 2:3]).T).T
     assert np.all(px[:, :2] > -1) and np.all(px[:, :2] < np.array(r.size) + 1)
+
+
+def test_the_cli_passes_the_depth_stretch_and_shares_the_default(capsys):
+    """``virtr reconstruct --mvs-depth-stretch`` defaults to MvsConfig's value and refuses a
+    stretch of 1 or more with the allowed range."""
+    from virtr.cli.main import build_parser, main
+
+    parser = build_parser()
+    args = parser.parse_args(["reconstruct", "--site", "s", "--backend", "mvs"])
+    assert args.mvs_depth_stretch == MvsConfig().depth_stretch
+    args = parser.parse_args(
+        ["reconstruct", "--site", "s", "--backend", "mvs", "--mvs-depth-stretch", "0"]
+    )
+    assert args.mvs_depth_stretch == 0.0
+    rc = main(["reconstruct", "--site", "s", "--backend", "mvs", "--mvs-depth-stretch", "1"])
+    assert rc != 0
+    assert (
+        "--mvs-depth-stretch: '1' is outside the allowed range 0 <= x < 1"
+        in capsys.readouterr().err
+    )

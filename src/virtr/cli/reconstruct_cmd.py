@@ -138,6 +138,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="mvs: resize factor of the photos before stereo (the main CPU knob)",
     )
     s.add_argument(
+        "--mvs-depth-stretch",
+        type=bounded_float(0.0, 1.0, hi_open=True),
+        default=0.25,
+        help="mvs: the stereo search covers each pair's sparse depths widened by this fraction "
+        "either way (default 0.25: reaches walls and roofs above textured ground; 0 on a flat "
+        "site with nothing standing: on the 14 Seneca photos 0.25 let 0.46 %% gross outliers "
+        "in, 0 none)",
+    )
+    s.add_argument(
         "--reference-cloud",
         type=Path,
         default=None,
@@ -363,7 +372,7 @@ def _run_mvs(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
     from virtr.reconstruct.mvs_config import MvsConfig
 
     sfm = _sfm_first(args)
-    cfg = MvsConfig(image_scale=args.mvs_scale)
+    cfg = MvsConfig(image_scale=args.mvs_scale, depth_stretch=args.mvs_depth_stretch)
     result = run_mvs(args.site, cfg)
     for w in result.warnings:
         print(f"warning: {w}")
