@@ -148,6 +148,10 @@ def fit(
             else float("nan")
         )
 
+    def mad(x: np.ndarray) -> float:
+        """Robust standard deviation (1.4826 median absolute deviation); NaN when empty."""
+        return float(1.4826 * np.median(np.abs(x - np.median(x)))) if len(x) else float("nan")
+
     def tiles(r: np.ndarray, keep: np.ndarray):
         """Tile keys, per-point tile index (of the kept points), counts and medians of r."""
         keys, inv = np.unique(key[keep], return_inverse=True)
@@ -175,7 +179,7 @@ def fit(
             cm = c_med[c_cnt >= 20]
             tile_offsets[SemanticLabel(int(k)).name.lower()] = {
                 "median_m": float(np.median(cm)), "std_m": float(np.std(cm)),
-                "robust_std_m": float(1.4826 * np.median(np.abs(cm - np.median(cm))))}  # fmt: skip
+                "robust_std_m": mad(cm)}  # fmt: skip
     dmask = ok
     if drift_class is not None:
         cls = ok & (labels == int(SemanticLabel[drift_class.upper()]))
@@ -224,9 +228,6 @@ def fit(
     # noise: residual minus its tile's median
     resid = r[ok] - med[inv]
     off_float = np.abs(r - base)[floater]
-
-    def mad(x: np.ndarray) -> float:
-        return float(1.4826 * np.median(np.abs(x - np.median(x)))) if len(x) else float("nan")
 
     lab_ok = labels[ok]
     per_class = {

@@ -293,13 +293,13 @@ half a metre bends a route's map beyond what the repeat's localization absorbs).
 def _bow_check(centres_m: np.ndarray, directions: np.ndarray, pitch_deg: np.ndarray) -> Check:
     """The model's bow from its nadir cameras' radial lean (:mod:`virtr.reconstruct.bow`):
     (N, 3) camera centres and viewing directions (site frame), (N,) XMP gimbal pitch."""
-    from virtr.reconstruct.bow import MIN_PHOTOS, nadir_bow
+    from virtr.reconstruct.bow import MIN_PHOTOS, MIN_RADIUS_M, nadir_bow
 
     b = nadir_bow(centres_m, directions, pitch_deg)
     if b is None:
         return _grade("nadir_bow", None, BOW_WARN_M, BOW_FAIL_M, "m", f"fewer than "
-                      f"{MIN_PHOTOS} photos with a nadir XMP gimbal pitch over a block of 15 m "
-                      "or more")  # fmt: skip
+                      f"{MIN_PHOTOS} photos with a nadir XMP gimbal pitch over a block of "
+                      f"{MIN_RADIUS_M:.0f} m or more")  # fmt: skip
     msg = (f"{b.photos} nadir cameras lean {1e3 * b.slope_per_m:+.3f} mrad per metre from the "
            f"block's centre: the model is bowed {b.bow_m:+.2f} m over {b.radius_m:.0f} m (a "
            "wrong focal length or lens model bends a nadir block so; obliques, a calibrated "
