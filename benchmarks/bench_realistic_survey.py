@@ -161,6 +161,38 @@ def scale_figures(site: Path) -> dict:
     }
 
 
+def gcp_figures(site: Path) -> str:
+    """The GCP georegistration's leave-one-out figures (SITE/sfm/report.json) and the placed
+    targets against their true centres (SITE/truth/gcp_targets.json): what the survey error of
+    the coordinates hides."""
+    import pycolmap
+
+    from virtr.io.gcp import read_gcp_list
+    from virtr.reconstruct.gcp import GcpOptions, _place
+
+    rep = json.loads((site / "sfm" / "report.json").read_text()).get("gcp") or {}
+    if not rep:
+        return "GCP: the model was not georegistered by GCPs"
+    from virtr.reconstruct.gcp import gcp_summary
+
+    truth = json.loads((site / "truth" / "gcp_targets.json").read_text())["targets"]
+    true = {t["name"]: np.asarray(t["true_m"]) for t in truth}
+    rec = pycolmap.Reconstruction(str(site / "sfm"))  # georegistered: site frame
+    d = []
+    for g in read_gcp_list(site / "images" / "gcp_list.txt").points:
+        X = _place(rec, g, GcpOptions(), 1.0, {})[0]
+        if X is not None:
+            d.append(X - true[g.name])
+    d = np.array(d).reshape(-1, 3)
+    h = np.linalg.norm(d[:, :2], axis=1)
+    return (
+        gcp_summary(rep)
+        + f"\nGCP targets placed by the georegistered model vs their true centres ({len(d)}): "
+        f"horizontal RMS {100 * np.sqrt(np.mean(h**2)):.1f} cm, vertical mean "
+        f"{100 * d[:, 2].mean():+.1f} cm, RMS {100 * np.sqrt(np.mean(d[:, 2] ** 2)):.1f} cm"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--density", type=float, default=0.05)
@@ -187,10 +219,14 @@ def main() -> None:
                         help=f"CameraRealism.{name.replace('-', '_')} (another lens)")  # fmt: skip
     ap.add_argument("--principal-offset", type=float, nargs=2, default=None, metavar=("X", "Y"),
                     help="CameraRealism.principal_offset (fractions of the size)")  # fmt: skip
+    ap.add_argument("--gcp", type=int, default=0, metavar="N",
+                    help="lay out N ground control targets (virtr survey --gcp N) and "
+                    "georegister by them (virtr reconstruct --gcp) instead of the GPS")  # fmt: skip
     args = ap.parse_args()
 
     from virtr.reconstruct import SfmConfig, run_sfm
     from virtr.survey import SurveyConfig, run_survey
+    from virtr.survey.gcp import GCP_LIST_FILE, GcpTargetConfig
     from virtr.survey.realism import CameraRealism
     from virtr.world.presets import build_world
     from virtr.world.store import save_world
@@ -215,13 +251,16 @@ def main() -> None:
             lens["principal_offset"] = tuple(args.principal_offset)
         real = dataclasses.replace(real, **{k: v for k, v in lens.items() if v is not None})
         scfg = SurveyConfig(density=args.density, realism=real, forward=not args.nadir_only,
-                            oblique=not args.nadir_only)  # fmt: skip
+                            oblique=not args.nadir_only,
+                            gcp=GcpTargetConfig(count=args.gcp))  # fmt: skip
         res = run_survey(site, scfg, world=world)
         f = res.figures
         print(f"survey: {f['num_photos']} photos {f['photos_per_pass']}, "
               f"GPS horizontal error RMS {f['gps_horizontal_error_rms_m']:.2f} m, "
               f"exposure {f['exposure_ev_range'][0]:+.2f}..{f['exposure_ev_range'][1]:+.2f} EV, "
               f"{f['ms_per_photo']:.0f} ms/photo")  # fmt: skip
+        if "gcp" in f:
+            print(f"survey: ground control {f['gcp']}")
     times["survey"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -235,10 +274,14 @@ def main() -> None:
             cfg = dataclasses.replace(cfg, refine_principal_point=False)
         if args.camera_model:
             cfg = dataclasses.replace(cfg, camera_model=args.camera_model)
+        if args.gcp:
+            cfg = dataclasses.replace(cfg, gcp_file=str(site / "images" / GCP_LIST_FILE))
         r = run_sfm(site, cfg)
         print("sfm:", r.summary().replace("\n", "\n  "))
     times["sfm"] = time.perf_counter() - t0
 
+    if args.gcp:
+        print(gcp_figures(site))
     fig = scale_figures(site)
     for model, f_px, params in fig["cameras"]:
         print(f"camera {model}: focal {f_px:.2f} px = "

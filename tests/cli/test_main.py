@@ -140,3 +140,27 @@ def test_survey_writes_photos_and_summary(tmp_path):
     assert len(list((site / "images").glob("*.jpg"))) < len(photos)
     summary = json.loads((site / "images" / "survey_summary.json").read_text())
     assert summary["realism"] == {"name": "ideal", "seed": 0, "exact_intrinsics": True}
+
+
+def test_survey_lays_out_surveys_and_marks_ground_control_targets(tmp_path, capsys):
+    from virtr.io.gcp import read_gcp_list
+
+    site = tmp_path / "site"
+    low = ["--ground-spacing", "2.0", "--heightfield-resolution", "0.5"]
+    assert main(["world", "--preset", "grassy", "--out", str(site), *low]) == 0
+    tiny = ["--density", "0.02", "--width", "320", "--height", "180", "--no-forward"]
+    assert main(["survey", "--site", str(site), *tiny, "--gcp", "4"]) == 2  # before rendering
+    assert "--width" in capsys.readouterr().err and not (site / "images").exists()
+    small = ["--density", "0.02", "--width", "640", "--height", "360", "--no-forward"]
+    assert main(["survey", "--site", str(site), *small, "--gcp", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "4 ground control targets" in out and "--gcp" in out
+    gcps = read_gcp_list(site / "images" / "gcp_list.txt")
+    assert len(gcps.points) == 4 and gcps.heights_known
+    assert all(len(p.observations) >= 2 for p in gcps.points)
+    assert (site / "truth" / "gcp_targets.json").is_file()
+    # a survey without targets replaces the old one whole: no stale list or truth is left
+    assert main(["survey", "--site", str(site), *small, "--overwrite"]) == 0
+    assert not (site / "images" / "gcp_list.txt").exists()
+    assert not (site / "truth" / "gcp_targets.json").exists()
+    assert main(["survey", "--site", str(site), *small, "--gcp", "-1"]) == 2

@@ -66,6 +66,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-forward", action="store_true", help="skip the forward-looking passes")
     p.add_argument("--no-oblique", action="store_true", help="skip the 45 deg oblique orbit")
     p.add_argument(
+        "--gcp",
+        type=bounded_int(0, 100, "targets"),
+        default=0,
+        metavar="N",
+        help="lay out N ground control targets on open ground, survey them (RTK: 2 cm "
+        "horizontal, 3 cm vertical) and mark them in the photos: SITE/images/gcp_list.txt "
+        "(OpenDroneMap format) for `virtr reconstruct --gcp` (default 0: none)",
+    )
+    p.add_argument(
         "--overwrite",
         action="store_true",
         help="replace a survey flown with other settings; the old photos move to "
@@ -81,6 +90,7 @@ def run_survey_cmd(args: argparse.Namespace) -> int:
     from virtr.core.errors import DataError, InputError
     from virtr.io.backup import keep_replaced
     from virtr.survey import SurveyConfig, run_survey
+    from virtr.survey.gcp import GCP_LIST_FILE, TRUTH_FILE, GcpTargetConfig
     from virtr.survey.realism import CameraRealism
 
     site = check_site_dir(args.site)
@@ -102,6 +112,7 @@ def run_survey_cmd(args: argparse.Namespace) -> int:
         nadir=not args.no_nadir,
         forward=not args.no_forward,
         oblique=not args.no_oblique,
+        gcp=GcpTargetConfig(count=args.gcp),
     )
 
     def progress(done: int, total: int) -> None:
@@ -118,7 +129,7 @@ def run_survey_cmd(args: argparse.Namespace) -> int:
                 "pass --overwrite to replace it (the old photos move to SITE/backups/; a "
                 "reconstruction made from them is then out of date), or use another site folder"
             )
-        replace = [images, site / "truth" / "survey_cameras.json"]
+        replace = [images, site / "truth" / "survey_cameras.json", site / "truth" / TRUTH_FILE]
     with keep_replaced(site, "survey", move=replace) as backup:
         result = run_survey(site, cfg, progress=progress)
         if sys.stderr.isatty():
@@ -132,6 +143,14 @@ def run_survey_cmd(args: argparse.Namespace) -> int:
         f"{f['gps_horizontal_error_rms_m']:.2f} m) -> {result.images_dir}, true cameras "
         f"{result.cameras_path}"
     )
+    if "gcp" in f:
+        g, gcp_file = f["gcp"], result.images_dir / GCP_LIST_FILE
+        print(
+            f"{g['targets']} ground control targets, {g['marks']} marks "
+            f"({min(g['marks_per_target'])}-{max(g['marks_per_target'])} per target) -> "
+            f"{gcp_file}; reconstruct with "
+            f"`virtr reconstruct --site {site} --backend sfm --gcp {gcp_file}`"
+        )
     return 0
 
 

@@ -98,6 +98,8 @@ class GcpPointReport:
         loo_horizontal_m: horizontal residual when left out of the fit (controls only).
         vertical_m: vertical residual (NaN with unknown heights).
         reason: why it was skipped or dropped marks, else "".
+        loo_vertical_m: signed vertical residual when left out of the fit (controls with
+            known heights; else NaN).
     """
 
     name: str
@@ -109,6 +111,7 @@ class GcpPointReport:
     loo_horizontal_m: float
     vertical_m: float
     reason: str = ""
+    loo_vertical_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -127,6 +130,8 @@ class GcpReport:
         checkpoint_rms_m: horizontal RMS of the named checkpoints (NaN without any).
         scale: metres per model unit of the fit.
         ground_tilt_deg: angle between the model's ground-plane normal and the fit's up.
+        loo_vertical_rms_m: RMS of the controls' leave-one-out vertical residuals (NaN with
+            unknown heights).
     """
 
     file: str
@@ -140,6 +145,7 @@ class GcpReport:
     checkpoint_rms_m: float
     scale: float
     ground_tilt_deg: float
+    loo_vertical_rms_m: float = float("nan")
 
     def to_dict(self) -> dict:
         """JSON-ready (NaN -> None)."""
@@ -171,6 +177,11 @@ def gcp_summary(d: dict) -> str:
         f"GCPs: {n_ctl} controls ({d['fit']}), fit RMS {cm(d['control_rms_m'])}, "
         f"leave-one-out RMS {cm(d['loo_rms_m'])} (max {cm(d['loo_max_m'])})"
         + (f", checkpoints RMS {cm(d['checkpoint_rms_m'])}" if d["checkpoint_rms_m"] else "")
+        + (
+            f"; vertical leave-one-out RMS {cm(d['loo_vertical_rms_m'])}"
+            if d.get("loo_vertical_rms_m") is not None
+            else ""
+        )
     ]
     for p in d["points"]:
         loo = p["role"] == "control"
@@ -207,8 +218,13 @@ def _views(rec, gcp: GroundControlPoint):
 
 def _ground_threshold(rec) -> float:
     """A plane-inlier distance in model units: 1 % of the median camera-to-scene distance."""
-    xyz = np.array([p.xyz for p in rec.points3D.values()])
+    xyz = np.array([p.xyz for p in rec.points3D.values()]).reshape(-1, 3)
     c = np.array([im.projection_center() for im in rec.images.values() if im.has_pose])
+    if len(xyz) == 0 or len(c) == 0:
+        raise DataError(
+            "the SfM model has no 3-D points or no posed photos, so its ground cannot be found "
+            "for the GCPs; reconstruct the site again (virtr reconstruct --backend sfm)"
+        )
     return 0.01 * float(np.median(np.linalg.norm(xyz - np.median(c, axis=0), axis=1)))
 
 
@@ -350,8 +366,9 @@ def georegister_by_gcps(
         X[i] = placed[i][0]
     fit = fit_gcp_transform(X[ctl], site[ctl], known, up, opts.inlier_threshold_m, opts.seed)
     inl = [i for i, good in zip(ctl, fit.inliers, strict=True) if good]
-    loo_h, _ = leave_one_out(X[inl], site[inl], known, up, opts.inlier_threshold_m, opts.seed)
+    loo_h, loo_v = leave_one_out(X[inl], site[inl], known, up, opts.inlier_threshold_m, opts.seed)
     loo = dict(zip(inl, loo_h, strict=True))
+    loo_up = dict(zip(inl, loo_v, strict=True))
     d_all = apply_similarity(fit.S_site_model, X) - site
     rows = []
     for i, (g, p) in enumerate(zip(gcps.points, placed, strict=True)):
@@ -364,8 +381,11 @@ def georegister_by_gcps(
         h = float(np.linalg.norm(d_all[i, :2])) if p[0] is not None else float("nan")
         v = float(d_all[i, 2]) if (p[0] is not None and known) else float("nan")
         rows.append(
-            GcpPointReport(g.name, role, p[1], p[2], p[3], h, loo.get(i, float("nan")), v, p[4])
-        )
+            GcpPointReport(
+                g.name, role, p[1], p[2], p[3], h, loo.get(i, float("nan")), v, p[4],
+                loo_up.get(i, float("nan")),
+            )
+        )  # fmt: skip
     R = fit.S_site_model[:3, :3] / fit.scale
     tilt = float(np.degrees(np.arccos(np.clip((R @ up)[2], -1.0, 1.0))))
     report = GcpReport(
@@ -380,5 +400,6 @@ def georegister_by_gcps(
         checkpoint_rms_m=_rms([rows[i].horizontal_m for i in chk]),
         scale=fit.scale,
         ground_tilt_deg=tilt,
+        loo_vertical_rms_m=_rms(loo_v),
     )
     return fit.S_site_model, report

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 from virtr.core.errors import ConfigError
+from virtr.survey.gcp import GcpTargetConfig
 from virtr.survey.realism import CameraRealism
 
 
@@ -150,6 +151,10 @@ class SurveyConfig:
     ``drone`` preset by default (true intrinsics differ from the EXIF, lens distortion,
     vignetting, noise, motion blur, auto-exposure, 1-3 m GPS error, barometric altitude);
     ``CameraRealism.preset("ideal")`` for the exact photos of earlier versions."""
+
+    gcp: GcpTargetConfig = GcpTargetConfig()
+    """Ground control targets laid out for the flight, surveyed and marked in the photos
+    (:mod:`virtr.survey.gcp`); none by default."""
 
     def __post_init__(self) -> None:
         problems = []

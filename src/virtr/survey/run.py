@@ -174,6 +174,9 @@ def run_survey(
     )
     images = site / "images"
     _check_replaceable(images)
+    targets_m = np.zeros((0, 3))
+    if config.gcp.count:
+        renderer, targets_m = _lay_out_targets(world, renderer, config)
 
     o = world.geo_origin
     real = config.realism
@@ -183,6 +186,8 @@ def run_survey(
     llh = enu_to_geodetic(flight.gnss.xyz_m, o.lat_deg, o.lon_deg, o.alt_m)
     times = _times(config, plan.stamps_s)
     names = plan.image_names()
+    if config.gcp.count:
+        surveyed_m, marks = _survey_targets(targets_m, flight, names, renderer, config)
     cam, nominal = flight.camera, flight.nominal
     exact = dataclasses.replace(real, name="ideal", seed=0) == IDEAL  # no optics or sensor
     dz = None if exact else cam.ray_directions()[..., 2]
@@ -241,6 +246,8 @@ def run_survey(
             "gps_horizontal_error_rms_m": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
             "exposure_ev_range": [float(exposure_ev.min()), float(exposure_ev.max())],
         }
+        if config.gcp.count:
+            figures["gcp"] = _write_targets(site, tmp, targets_m, surveyed_m, marks, config, o)
         write_json(
             tmp / SUMMARY_FILE,
             {
@@ -258,6 +265,85 @@ def run_survey(
             site / "truth" / CAMERAS_FILE, plan, names, times, llh_true, o, flight, config
         )
     return SurveyResult(images, cameras_path, figures)
+
+
+def _lay_out_targets(
+    world: World, renderer: SurveyRenderer, config: SurveyConfig
+) -> tuple[SurveyRenderer, np.ndarray]:
+    """Ground control targets on open ground (:mod:`virtr.survey.gcp`): the renderer of the
+    mesh with the targets on it, and their (T, 3) centres on the checker, metres."""
+    from virtr.survey.gcp import open_ground_test, place_targets, target_part
+    from virtr.world.builder import append_parts
+
+    hf = world.heightfield
+    is_open = open_ground_test(hf.sample, lambda xy: hf.sample(xy, "surface"),
+                               config.gcp.clearance_m)  # fmt: skip
+    xy = place_targets(world.extent_xy_m, is_open, config.gcp)
+    z = renderer.surface_z(xy)  # the ground mesh itself: the heightfield is a raster of it
+    if not np.all(np.isfinite(z)):
+        raise InputError("a ground control target fell off the world's mesh; lay out fewer")
+    ground = np.column_stack([xy, z])
+    mesh = append_parts(world.mesh, [target_part(ground, config.gcp.size_m)])
+    return SurveyRenderer(mesh, config.render), ground + [0.0, 0.0, 0.01]
+
+
+def _survey_targets(
+    targets_m: np.ndarray,
+    flight: DroneFlight,
+    names: list[str],
+    renderer: SurveyRenderer,
+    config: SurveyConfig,
+) -> tuple[np.ndarray, list]:
+    """The rover's (T, 3) coordinates of the targets (site ENU, metres) and the operator's
+    marks, before any photo is rendered.
+
+    Raises:
+        InputError: a target is marked in fewer than 2 photos (too small or hidden).
+    """
+    from virtr.survey.gcp import GCP_STREAM, mark_targets, target_name
+
+    g = config.gcp
+    rng = np.random.default_rng([config.realism.seed, GCP_STREAM])
+    error = rng.normal(0.0, 1.0, targets_m.shape) * [
+        g.horizontal_sigma_m, g.horizontal_sigma_m, g.vertical_sigma_m
+    ]  # fmt: skip
+    marks = mark_targets(targets_m, flight.camera, flight.T_map_cam, names, renderer.sees, g, rng)
+    per = np.bincount([m.target for m in marks], minlength=len(targets_m))
+    if per.min() < 2:
+        few = ", ".join(f"{target_name(k)} ({n})" for k, n in enumerate(per) if n < 2)
+        seen_px = g.size_m * flight.camera.fx / max(config.nadir_altitude_m, 1e-9)
+        raise InputError(
+            f"ground control targets marked in fewer than 2 photos: {few}; a {g.size_m} m "
+            f"target spans ~{seen_px:.0f} px from the nadir height (min_target_px "
+            f"{g.min_target_px}): fly larger photos (--width) or lay out fewer targets"
+        )
+    return targets_m + error, marks
+
+
+def _write_targets(
+    site: Path,
+    images_tmp: Path,
+    targets_m: np.ndarray,
+    surveyed_m: np.ndarray,
+    marks: list,
+    config: SurveyConfig,
+    world_origin: Any,
+) -> dict[str, Any]:
+    """``gcp_list.txt`` beside the photos and the truth in ``SITE/truth``; the figures of the
+    survey summary."""
+    from virtr.survey.gcp import GCP_LIST_FILE, TRUTH_FILE, truth_record, write_gcp_list
+
+    crs = write_gcp_list(images_tmp / GCP_LIST_FILE, surveyed_m, marks, world_origin)
+    write_json(site / "truth" / TRUTH_FILE, truth_record(targets_m, surveyed_m, marks, config.gcp))
+    per = np.bincount([m.target for m in marks], minlength=len(targets_m))
+    error = surveyed_m - targets_m
+    return {
+        "targets": len(targets_m),
+        "marks": len(marks),
+        "marks_per_target": per.tolist(),
+        "crs": crs,
+        "survey_error_rms_m": float(np.sqrt(np.mean(np.sum(error**2, axis=1)))),
+    }
 
 
 def realism_marker(config: SurveyConfig) -> dict[str, Any]:
