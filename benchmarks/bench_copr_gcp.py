@@ -22,6 +22,12 @@ scale (its similarity to the surveyed coordinates). The mosaic positions below w
 as the dark-pixel centroid of each target around a position picked by eye, checked visually
 (target 10 by eye: its label touches it); about +-1 px (3 cm).
 
+A second diagnostic involves no virtr model at all: the 2D similarity from the mosaic's targets
+to the surveyed coordinates over all 10 leaves 162 cm RMS (19-386 cm per target; 2026-12-25),
+and no relabelling of the targets fits better, so the names are not mixed up. Against these
+coordinates no reconstruction can reach the bar; the twin's ``bench_realistic_survey.py --gcp``
+measures the same georegistration against RTK-grade coordinates.
+
 Run: ``python benchmarks/bench_copr_gcp.py [--site DIR] [--reuse]`` (``--reuse``: keep the
 SfM model already in DIR/sfm and only redo the GCP georegistration).
 """
@@ -77,6 +83,42 @@ def mosaic_check(site: Path, gcp_file: Path) -> dict[str, float]:
     return out
 
 
+def survey_vs_mosaic(gcp_file: Path) -> tuple[dict[str, float], float]:
+    """The surveyed coordinates against the orthomosaic alone (no virtr model): residuals,
+    metres, of the 2D similarity mosaic -> survey over all targets, and the best RMS over every
+    relabelling of the targets (Hungarian assignment after each two-point similarity), which
+    would be far lower than the first if the file's names were mixed up."""
+    import itertools
+
+    import numpy as np
+    from scipy.optimize import linear_sum_assignment
+
+    from virtr.core.geo import geodetic_to_enu
+    from virtr.io.gcp import read_gcp_list
+    from virtr.reconstruct.gcp_fit import umeyama_2d
+
+    gcps = read_gcp_list(gcp_file)
+    llh = gcps.wgs84_llh()
+    survey = geodetic_to_enu(llh, *llh.mean(axis=0))[:, :2]
+    names = [g.name for g in gcps.points]
+    mosaic = np.array([(x, -y) for x, y in (MOSAIC_TARGETS_PX[int(n[3:]) + 1] for n in names)])
+
+    def fit_rms(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
+        s, R, t = umeyama_2d(a, b)
+        r = np.linalg.norm(s * a @ R.T + t - b, axis=1)
+        return r, float(np.sqrt(np.mean(r**2)))
+
+    res, _ = fit_rms(mosaic, survey)
+    best = np.inf
+    for i, j in itertools.combinations(range(len(names)), 2):
+        for a, b in itertools.permutations(range(len(names)), 2):
+            s, R, t = umeyama_2d(mosaic[[i, j]], survey[[a, b]])
+            cost = np.linalg.norm((s * mosaic @ R.T + t)[:, None] - survey[None], axis=2)
+            r, c = linear_sum_assignment(cost)
+            best = min(best, fit_rms(mosaic[r], survey[c])[1])
+    return dict(zip(names, res.tolist(), strict=True)), best
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--site", type=Path, default=None, help="site folder (default: temporary)")
@@ -128,6 +170,15 @@ def main() -> int:
         f"RMS {100 * rms:.1f} cm ("
         + ", ".join(f"{k} {100 * v:.0f}" for k, v in mos.items())
         + " cm): the surveyed coordinates, not the model, limit the checkpoint RMS"
+    )
+    res, best = survey_vs_mosaic(copr / "gcp_list.txt")
+    rms = (sum(v * v for v in res.values()) / len(res)) ** 0.5
+    print(
+        f"diagnostic: surveyed coordinates vs the orthomosaic alone (no virtr model), 2D "
+        f"similarity over all {len(res)} targets: RMS {100 * rms:.0f} cm ("
+        + ", ".join(f"{k} {100 * v:.0f}" for k, v in res.items())
+        + f" cm); best over every relabelling of the targets {100 * best:.0f} cm: the "
+        "coordinates disagree with the photos by metres, not by a naming mix-up"
     )
     print(f"wall time: {wall:.0f} s ({'georegistration only' if args.reuse else 'SfM + GCPs'})")
     return 0
