@@ -61,6 +61,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 BAR = {"focal_pct": 0.5, "scale_pct": 0.3, "median_m": 0.03, "p90_m": 0.10, "total_s": 900.0}
+GCP_LOO_BAR_M = 0.15
+"""Leave-one-out horizontal checkpoint RMS bar of issue 12 (set for COPR's GCPs), metres."""
 
 
 def focal_of(rec) -> list[tuple[str, float, list[float]]]:
@@ -343,7 +345,12 @@ def main() -> None:
     if acc is not None:
         verdict["median_m"] = acc["median_m"] <= BAR["median_m"]
         verdict["p90_m"] = acc["p90_m"] <= BAR["p90_m"]
-    print("bar:", BAR, "pass:", verdict)
+    bar = dict(BAR)
+    if args.gcp:  # the issue's checkpoint bar (set for COPR) on RTK-grade coordinates
+        loo = json.loads((site / "sfm" / "report.json").read_text()).get("gcp") or {}
+        bar["gcp_loo_m"] = GCP_LOO_BAR_M
+        verdict["gcp_loo_m"] = (loo.get("loo_rms_m") or np.inf) <= GCP_LOO_BAR_M
+    print("bar:", bar, "pass:", verdict)
 
 
 if __name__ == "__main__":

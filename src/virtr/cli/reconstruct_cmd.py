@@ -294,6 +294,12 @@ def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
         gcp_inlier_threshold_m=args.gcp_threshold,
         takeoff_altitude_m=args.takeoff_altitude,
     )
+    listed = Path(args.site) / "images" / "gcp_list.txt"
+    if args.gcp is None and listed.is_file():
+        print(
+            f"note: {listed} is there but not used: the map is georegistered by the photos' GPS; "
+            f"give --gcp {listed} to georegister it by those ground control points"
+        )
     if args.reuse_sfm and args.backend == "sfm" and args.gcp is not None:
         from virtr.reconstruct.gcp_site import regeoregister_sfm
 
