@@ -42,8 +42,13 @@ Another lens: ``--focal-error -0.015 --k1 -0.05 --k2 0.012 --p1 2e-4 --p2=-1e-4
 principal point within 0.2 px, scales within 0.07 %, cloud 1.1 / 6.1 cm after the cameras'
 Sim(3), 26.1 / 34.5 cm as delivered: the barometric height left that map 25 cm low).
 
+With ``--gcp 8`` (8 ground control targets in the photos, an RTK rover's 2 / 3 cm, the model
+georegistered by them instead of the GPS; 2026-12-25, new surveys of seeds 0, 1 and 2 with the
+lens above): leave-one-out checkpoints 5.2 / 3.2 / 3.6 cm horizontal, 2.8 / 5.3 / 2.3 cm
+vertical; cloud as delivered 2.3 / 5.8, 2.3 / 6.6 and 2.7 / 7.1 cm; 6.3-7.7 min in all.
+
 Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--site DIR]
-[--camera-model M] [--hold-principal-point] [--focal-error F --k1 K1 ...]``
+[--camera-model M] [--hold-principal-point] [--focal-error F --k1 K1 ...] [--gcp N]``
 """
 
 from __future__ import annotations
