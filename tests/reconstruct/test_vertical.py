@@ -100,6 +100,21 @@ def test_the_take_off_check_reports_the_barometer_drift_it_cannot_place(tmp_path
     assert "drifts 0.00 m" in c2.message, c2.message
 
 
+def test_on_a_map_placed_by_gcps_with_heights_the_barometer_drift_is_not_its_height(tmp_path):
+    drift = np.linspace(0.0, 0.6, 15)
+    site, _ = _site(tmp_path, shift_m=0.0, drift_m=drift)  # the GCPs put it at the right height
+    gcp = {"heights_known": True, "loo_vertical_rms_m": 0.031, "loo_rms_m": 0.04, "points": []}
+    write_json(site / "sfm" / "report.json", {"scale_known": True, "alignment": "gcp", "gcp": gcp})
+    c = {x.name: x for x in check_site(site, takeoff_alt_m=ALT0).checks}["ground_altitude"]
+    assert c.status == "pass" and "comes from the GCPs' heights" in c.message, c.message
+    assert "leave-one-out vertical RMS 3 cm" in c.message and "uncertain" not in c.message
+    # GCPs without heights leave the height to the photos: the old caveat stays
+    gcp["heights_known"] = False
+    write_json(site / "sfm" / "report.json", {"scale_known": True, "alignment": "gcp", "gcp": gcp})
+    c = {x.name: x for x in check_site(site, takeoff_alt_m=ALT0).checks}["ground_altitude"]
+    assert "uncertain by up to" in c.message, c.message
+
+
 def test_exif_and_dji_altitudes_that_disagree_warn_without_a_reference(tmp_path):
     site, _ = _site(tmp_path, abs_extra_m=8.0)
     c = {x.name: x for x in check_site(site, write=False).checks}

@@ -210,7 +210,8 @@ def run_checks(
              if "exif_alt_m" in m and "abs_alt_m" in m]  # fmt: skip
     checks.append(
         ground_altitude_check(C, rel, ground, origin_alt_m if metric else None, takeoff,
-                              report.get("vertical"), np.array(pairs).reshape(-1, 2))
+                              report.get("vertical"), np.array(pairs).reshape(-1, 2),
+                              report.get("gcp") if report.get("alignment") == "gcp" else None)
     )  # fmt: skip
     alt = np.array([meta.get(n, {}).get("gps_alt_m", np.nan) for n in names], float)
     ok = np.isfinite(alt)

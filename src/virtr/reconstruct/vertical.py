@@ -145,6 +145,7 @@ def ground_altitude_check(
     reference: TakeoffReference | None,
     applied: dict | None = None,
     altitude_pairs_m: np.ndarray | None = None,
+    gcp: dict | None = None,
 ):  # noqa: ANN201 (selfcheck.Check)
     """The self-check's ``ground_altitude``: the model's take-off height (camera heights
     minus RelativeAltitude; without it, the ground below the cameras) in altitude, against
@@ -158,6 +159,9 @@ def ground_altitude_check(
         applied: the georegistration's correction (report.json ``vertical``), or None.
         altitude_pairs_m: (M, 2) EXIF GPSAltitude and DJI AbsoluteAltitude of photos with
             both: without a reference, their disagreement is all that can be seen.
+        gcp: the GCP georegistration's report (report.json ``gcp``) when the model was
+            georegistered by ground control points, else None: with their heights the map's
+            height rests on them, not on the photos' altitudes.
     """
     from virtr.reconstruct.selfcheck import Check
 
@@ -191,11 +195,21 @@ def ground_altitude_check(
     status = "fail" if abs(off) > FAIL_M else "warn" if abs(off) > WARN_M else "pass"
     msg = (f"model {what} at {model_alt:.1f} m vs {reference.alt_m:.1f} m "
            f"({reference.source.split(':')[0]}): {off:+.1f} m")  # fmt: skip
+    by_gcp = bool(gcp and gcp.get("heights_known"))
     if applied and applied.get("offset_m") is not None:
         msg += f"; GPS altitudes corrected by {-applied['offset_m']:+.1f} m (barometer offset)"
-    elif status != "pass":
+    elif status != "pass" and not by_gcp:
         msg += "; the photos' altitudes are offset (barometer): rerun with --takeoff-altitude"
-    if drift_sd is not None:
+    elif status != "pass":
+        msg += ("; the map's height comes from the GCPs: check that their heights and the "
+                "reference are on one datum")  # fmt: skip
+    if drift_sd is not None and by_gcp:
+        v = gcp.get("loo_vertical_rms_m")
+        loo = "" if v is None else f", leave-one-out vertical RMS {100 * v:.0f} cm"
+        msg += (f"; RelativeAltitude drifts {drift_sd:.2f} m (robust sd) against the model's "
+                f"camera heights over the flight: the barometer's drift, which the map's height "
+                f"does not follow (it comes from the GCPs' heights{loo})")  # fmt: skip
+    elif drift_sd is not None:
         # the model's take-off height follows the barometer (both its altitudes and its
         # RelativeAltitude drift alike), so it cannot see the drift's mean; it sees its spread
         msg += (f"; RelativeAltitude drifts {drift_sd:.2f} m (robust sd) against the model's "
