@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,9 +106,10 @@ def test_cli_georegisters_an_existing_model_by_gcps(tmp_path, capsys):
     (site / "sfm").mkdir(parents=True)
     sc.rec.write(str(site / "sfm"))
     names = tuple(sorted(im.name for im in sc.rec.images.values()))
-    none = SfmResult(
-        sfm_dir=site / "sfm", images_total=15, images_registered=15, unregistered_images=(),
-        corrupt_images=(), components=(names,), mean_reprojection_error_px=0.3,
+    none = SfmResult(  # as written by SfM in another folder, then copied here
+        sfm_dir=tmp_path / "original" / "sfm", images_total=15, images_registered=15,
+        unregistered_images=(), corrupt_images=(), components=(names,),
+        mean_reprojection_error_px=0.3,
         num_points3D=sc.rec.num_points3D(), georegistered=False, scale_known=False,
         alignment="none", T_site_sfm=np.eye(4), scale=float("nan"), gps_residuals_m={},
         gps_outliers=(), gps_rms_m=float("nan"), gps_median_m=float("nan"),
@@ -123,6 +125,9 @@ def test_cli_georegisters_an_existing_model_by_gcps(tmp_path, capsys):
     assert report["alignment"] == "gcp" and report["scale_known"]
     assert report["gcp"]["loo_rms_m"] < 0.03
     assert not any(w.startswith("SCALE UNKNOWN") for w in report["warnings"])
+    # everything is written into this site, none into the folder the model came from
+    assert Path(report["sfm_dir"]) == site / "sfm" and (site / "sfm" / "summary.json").is_file()
+    assert not (tmp_path / "original").exists()
     origin = json.loads((site / "site.json").read_text())["geo_origin"]
     assert "ground control points" in origin["source"] and origin["alt_m"] == 0.0
     import pycolmap

@@ -102,7 +102,8 @@ def regeoregister_sfm(site_dir: str | os.PathLike[str], config) -> SfmResult:
     T = align["T_site_sfm"] @ np.asarray(old.get("T_site_sfm", np.eye(4)), dtype=np.float64)
     align["T_site_sfm"] = T
     align["scale"] = decompose_similarity(T)[0]
-    result = SfmResult.from_dict({**old, **align, "warnings": warnings})
+    # sfm_dir is this site's, not the one report.json was first written in (a copied site)
+    result = SfmResult.from_dict({**old, **align, "sfm_dir": str(sfm), "warnings": warnings})
     with atomic_dir(sfm) as tmp:
         for p in sfm.iterdir():
             if p.name not in MODEL_FILES and p.is_file():
