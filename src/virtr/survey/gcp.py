@@ -233,11 +233,11 @@ def mark_targets(
         uv = camera.project(p_cam)
         with np.errstate(invalid="ignore"):
             inside = (uv[:, 0] >= b) & (uv[:, 0] <= W - b) & (uv[:, 1] >= b) & (uv[:, 1] <= H - b)
-        rng_m = np.linalg.norm(T[:, :3, 3] - x, axis=1)
-        idx = np.flatnonzero(inside & (config.size_m * camera.fx / rng_m >= config.min_target_px))
+        range_m = np.linalg.norm(T[:, :3, 3] - x, axis=1)
+        idx = np.flatnonzero(inside & (config.size_m * camera.fx / range_m >= config.min_target_px))
         if len(idx):
             idx = idx[np.asarray(visible_m(T[idx, :3, 3], np.tile(x, (len(idx), 1))), dtype=bool)]
-        for i in idx[np.argsort(rng_m[idx], kind="stable")][: config.photos_per_target]:
+        for i in idx[np.argsort(range_m[idx], kind="stable")][: config.photos_per_target]:
             px = uv[i] + rng.normal(0.0, config.click_sigma_px, 2)
             marks.append(GcpMark(t, names[i], np.clip(px, 0.0, [W - 1e-3, H - 1e-3])))
     return marks

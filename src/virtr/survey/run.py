@@ -7,18 +7,23 @@ Recipe of :func:`run_survey`:
    default route, terrain following its bare-ground heightfield and climbing over roofs and
    trees of its top surface;
 3. fly it as a real drone would (:func:`virtr.survey.drone.fly_plan`, as real as
-   ``config.realism`` says): true attitude, true camera, GNSS and barometer readings;
+   ``config.realism`` says): true attitude, true camera, GNSS and barometer readings; with
+   ``config.gcp.count`` targets, lay out ground control targets in the mesh the photos are
+   rendered from, survey them and mark them in the photos (:mod:`virtr.survey.gcp`; refused
+   before any rendering when a target would be marked in fewer than 2 photos);
 4. render each photo with the true camera from the mesh
    (:class:`virtr.survey.render.SurveyRenderer`), pass it through the camera's optics and
    sensor (:func:`virtr.survey.photo.develop`; not for the ``ideal`` realism) and write it as
    ``img_NNNNN.jpg`` (flight order) with the *reported* EXIF GPS (geo origin + GNSS error),
    the *nominal* focal length, size, DateTimeOriginal, Make / Model and DJI XMP tags
    (:mod:`virtr.survey.xmp`), into a temporary folder;
-5. write ``survey_summary.json`` next to the photos (with the realism that rendered them,
-   which SfM reads, and the take-off point's altitude as its operator knows it: the height
-   reference that shows the barometer's offset) and the true cameras (intrinsics with
-   distortion, poses, GNSS errors) to ``SITE/truth/survey_cameras.json`` (truth: never
-   read by the estimator);
+5. write ``gcp_list.txt`` (with targets) and ``survey_summary.json`` next to the photos
+   (with the realism that rendered them, which SfM reads, and the take-off point's altitude
+   as its operator knows it: the height reference that shows the barometer's offset) and
+   the true cameras (intrinsics with
+   distortion, poses, GNSS errors) to ``SITE/truth/survey_cameras.json`` and the targets'
+   true and surveyed centres to ``SITE/truth/gcp_targets.json`` (truth: never read by the
+   estimator; a survey without targets removes an earlier one's);
 6. swap the temporary folder in as ``SITE/images`` (a re-run replaces the whole set).
 """
 
@@ -264,6 +269,10 @@ def run_survey(
         cameras_path = write_cameras(
             site / "truth" / CAMERAS_FILE, plan, names, times, llh_true, o, flight, config
         )
+    if not config.gcp.count:
+        from virtr.survey.gcp import TRUTH_FILE
+
+        (site / "truth" / TRUTH_FILE).unlink(missing_ok=True)  # an earlier survey's targets
     return SurveyResult(images, cameras_path, figures)
 
 
