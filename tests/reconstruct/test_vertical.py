@@ -108,6 +108,12 @@ def test_on_a_map_placed_by_gcps_with_heights_the_barometer_drift_is_not_its_hei
     c = {x.name: x for x in check_site(site, takeoff_alt_m=ALT0).checks}["ground_altitude"]
     assert c.status == "pass" and "comes from the GCPs' heights" in c.message, c.message
     assert "leave-one-out vertical RMS 3 cm" in c.message and "uncertain" not in c.message
+    # after a GCP bundle adjustment its checkpoints, not the similarity's leave-one-out, say it
+    ba = {"checkpoint_rms_after_m": {"horizontal": 0.02, "vertical": 0.024}}
+    rep = {"scale_known": True, "alignment": "gcp", "gcp": {**gcp, "bundle_adjustment": ba}}
+    write_json(site / "sfm" / "report.json", rep)
+    c = {x.name: x for x in check_site(site, takeoff_alt_m=ALT0).checks}["ground_altitude"]
+    assert "checkpoints' vertical RMS 2 cm after the GCP bundle adjustment" in c.message
     # GCPs without heights leave the height to the photos: the old caveat stays
     gcp["heights_known"] = False
     write_json(site / "sfm" / "report.json", {"scale_known": True, "alignment": "gcp", "gcp": gcp})

@@ -199,6 +199,11 @@ class SfmConfig:
     """Largest horizontal (3D with known heights) residual, metres, of a control point the
     robust fit keeps; points above it are reported as outliers."""
 
+    gcp_bundle_adjust: bool = True
+    """With known GCP heights, bundle-adjust the georegistered model with the control points
+    held at their surveyed positions (:mod:`virtr.reconstruct.gcp_ba`): a similarity cannot
+    unbend a bowed block, the adjustment can. False: the similarity alone."""
+
     on_corrupt: str = "skip"
     """What to do with unreadable or truncated photos: "skip" (listed in the result) or
     "error" (raise DataError naming them)."""

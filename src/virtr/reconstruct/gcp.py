@@ -183,6 +183,23 @@ def gcp_summary(d: dict) -> str:
             else ""
         )
     ]
+    ba = d.get("bundle_adjustment")
+    if ba:
+        m, c = ba["mark_reprojection_px"], ba.get("checkpoint_rms_after_m") or {}
+        lines.append(
+            f"GCP bundle adjustment ({len(ba['controls'])} controls held at their survey, "
+            f"{ba['marks']} marks, {len(ba.get('rounds', [1]))} round(s)"
+            + (f", re-admitted {', '.join(ba['readmitted'])}" if ba.get("readmitted") else "")
+            + f"): mark reprojection median {m['before_median']:.1f} -> "
+            f"{m['after_median']:.1f} px, focal length "
+            + ", ".join(f"{v:+.2f} %" for v in ba["focal_change_pct"].values())
+            + (
+                f"; checkpoints after it: horizontal RMS {cm(c['horizontal'])}, vertical RMS "
+                f"{cm(c['vertical'])}"
+                if c.get("horizontal") is not None
+                else ""
+            )
+        )
     for p in d["points"]:
         loo = p["role"] == "control"
         r = p["loo_horizontal_m"] if loo else p["horizontal_m"]

@@ -49,8 +49,13 @@ def georegister_site_model(site: Path, rec, config, warnings: list[str]) -> dict
     load_or_create_geo_origin(site, llh, source=src)
     scale, R, t = decompose_similarity(S)
     rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(R), t))
+    gcp = report.to_dict()
+    role = {p.name: p.role for p in report.points}
+    if report.heights_known and config.gcp_bundle_adjust:
+        gcp["bundle_adjustment"], role, S2 = _adjust(rec, gcps, origin, report, config)
+        S = S2 @ S
     for p in report.points:
-        if p.role in ("skipped", "outlier"):
+        if role[p.name] in ("skipped", "outlier"):
             warnings.append(f"GCP {p.name} {p.role}: {p.reason or 'residual above threshold'}")
     if not report.heights_known:
         warnings.append(
@@ -68,8 +73,81 @@ def georegister_site_model(site: Path, rec, config, warnings: list[str]) -> dict
         gps_rms_m=float("nan"),
         gps_median_m=float("nan"),
         gps_max_m=float("nan"),
-        gcp=report.to_dict(),
+        gcp=gcp,
     )
+
+
+GCP_ADJUST_ROUNDS = 3
+"""Most GCP bundle adjustments: after each, the similarity is fitted again on the adjusted
+model, and a round follows while it admits control points the bent model had rejected."""
+
+
+def _adjust(rec, gcps, origin, report, config) -> tuple[dict, dict[str, str], np.ndarray]:
+    """The GCP bundle adjustment of the georegistered ``rec`` (in place) by the fit's control
+    points (inliers only, never checkpoints), in rounds (:data:`GCP_ADJUST_ROUNDS`).
+
+    Returns:
+        The figures (per round; every point's residual after the last: a true check for
+        checkpoints, a fit residual for controls), each point's final role, and the (4, 4)
+        similarity the re-fits moved the model by.
+    """
+    import pycolmap
+
+    from virtr.core.geo import geodetic_to_enu
+    from virtr.core.sim3 import decompose_similarity
+    from virtr.reconstruct.gcp import GcpOptions, _place, _rms, georegister_by_gcps
+    from virtr.reconstruct.gcp_ba import GcpAdjustOptions, GcpControl, adjust_to_gcps
+
+    site_m = geodetic_to_enu(gcps.wgs84_llh(), origin.lat_deg, origin.lon_deg, origin.alt_m)
+    role = {p.name: p.role for p in report.points}
+    first = {p.name for p in report.points if p.role == "control"}
+    focal0 = {cid: float(cam.mean_focal_length()) for cid, cam in rec.cameras.items()}
+    opts = GcpAdjustOptions(
+        refine_principal_point=config.refine_principal_point, num_threads=config.num_threads
+    )
+    rounds, S_total = [], np.eye(4)
+    for _ in range(GCP_ADJUST_ROUNDS):
+        controls = [
+            GcpControl(g.name, xyz, tuple((o.image, o.px) for o in g.observations))
+            for g, xyz in zip(gcps.points, site_m, strict=True)
+            if role.get(g.name) == "control"
+        ]
+        rounds.append(adjust_to_gcps(rec, controls, opts))
+        S, again = georegister_by_gcps(rec, gcps, origin, config.gcp_options())
+        scale, R, t = decompose_similarity(S)
+        rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(R), t))
+        S_total = S @ S_total
+        grown = {p.name for p in again.points if p.role == "control"} - {c.name for c in controls}
+        role = {p.name: p.role for p in again.points}
+        if not grown:
+            break
+    after = {}
+    for g, xyz in zip(gcps.points, site_m, strict=True):
+        X = _place(rec, g, GcpOptions(seed=config.seed), 1.0, {})[0]
+        if X is not None and role.get(g.name) in ("control", "checkpoint"):
+            d = np.asarray(X) - xyz
+            after[g.name] = {"horizontal_m": float(np.hypot(d[0], d[1])), "vertical_m": float(d[2])}
+    figures: dict = {
+        "rounds": rounds,
+        "controls": sorted(n for n in role if role[n] == "control"),
+        "readmitted": sorted(n for n in role if role[n] == "control" and n not in first),
+        "marks": rounds[-1]["marks"],
+        "mark_reprojection_px": {
+            "before_median": rounds[0]["mark_reprojection_px"]["before_median"],
+            "after_median": rounds[-1]["mark_reprojection_px"]["after_median"],
+        },
+        "focal_change_pct": {
+            str(cid): round(100.0 * (float(cam.mean_focal_length()) / focal0[cid] - 1), 4)
+            for cid, cam in rec.cameras.items()
+        },
+    }
+    for r in ("control", "checkpoint"):
+        h = [after[n]["horizontal_m"] for n in after if role[n] == r]
+        v = [after[n]["vertical_m"] for n in after if role[n] == r]
+        hv = {"horizontal": _rms(h), "vertical": _rms(v)}
+        figures[f"{r}_rms_after_m"] = {k: (x if np.isfinite(x) else None) for k, x in hv.items()}
+    figures["residuals_after_m"] = after
+    return figures, role, S_total
 
 
 def regeoregister_sfm(site_dir: str | os.PathLike[str], config) -> SfmResult:

@@ -132,6 +132,22 @@ def correct_gps_altitudes(enu: dict[str, np.ndarray], offset_m: float) -> dict[s
     return {n: np.asarray(v, dtype=np.float64) - dz for n, v in enu.items()}
 
 
+def _gcp_vertical(gcp: dict) -> str:
+    """How well the GCPs hold the map's height, for a message: the checkpoints after the GCP
+    bundle adjustment, else the controls' residual after it, else the similarity's
+    leave-one-out."""
+    ba = gcp.get("bundle_adjustment") or {}
+    chk = (ba.get("checkpoint_rms_after_m") or {}).get("vertical")
+    ctl = (ba.get("control_rms_after_m") or {}).get("vertical")
+    if chk is not None:
+        return f", checkpoints' vertical RMS {100 * chk:.0f} cm after the GCP bundle adjustment"
+    if ba and ctl is not None:
+        return (f", controls' vertical RMS {100 * ctl:.0f} cm after the GCP bundle adjustment, "
+                "a fit residual: hold out checkpoints to measure it")  # fmt: skip
+    v = gcp.get("loo_vertical_rms_m")
+    return "" if v is None else f", leave-one-out vertical RMS {100 * v:.0f} cm"
+
+
 WARN_M, FAIL_M = 3.0, 10.0
 """``ground_altitude`` limits, metres: a standalone GNSS altitude is good to a few metres; a
 barometric offset beyond 10 m makes the map's absolute heights (DSM, exports) unusable."""
@@ -204,8 +220,7 @@ def ground_altitude_check(
         msg += ("; the map's height comes from the GCPs: check that their heights and the "
                 "reference are on one datum")  # fmt: skip
     if drift_sd is not None and by_gcp:
-        v = gcp.get("loo_vertical_rms_m")
-        loo = "" if v is None else f", leave-one-out vertical RMS {100 * v:.0f} cm"
+        loo = _gcp_vertical(gcp)
         msg += (f"; RelativeAltitude drifts {drift_sd:.2f} m (robust sd) against the model's "
                 f"camera heights over the flight: the barometer's drift, which the map's height "
                 f"does not follow (it comes from the GCPs' heights{loo})")  # fmt: skip
