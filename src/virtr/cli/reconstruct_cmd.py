@@ -122,6 +122,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "heights in the file are 0)",
     )
     s.add_argument(
+        "--no-gcp-bundle-adjust",
+        action="store_true",
+        help="with GCP heights, georegister by the similarity alone instead of also "
+        "bundle-adjusting the model with the control points held at their survey (which "
+        "unbends a bowed block)",
+    )
+    s.add_argument(
         "--takeoff-altitude",
         type=float,
         default=None,
@@ -292,6 +299,7 @@ def _run_sfm(args: argparse.Namespace) -> tuple[Path, dict[str, Any], Any]:
         gcp_checkpoints=tuple(n.strip() for n in args.gcp_checkpoints.split(",") if n.strip()),
         gcp_heights=args.gcp_heights,
         gcp_inlier_threshold_m=args.gcp_threshold,
+        gcp_bundle_adjust=not args.no_gcp_bundle_adjust,
         takeoff_altitude_m=args.takeoff_altitude,
     )
     listed = Path(args.site) / "images" / "gcp_list.txt"
