@@ -123,7 +123,13 @@ def adjust_to_gcps(
     ba.ceres.solver_options.max_num_iterations = int(opts.max_iterations)
     ba.ceres.solver_options.num_threads = int(opts.num_threads)
     try:
-        pycolmap.create_default_bundle_adjuster(ba, config, rec).solve()
+        try:
+            pycolmap.create_default_bundle_adjuster(ba, config, rec).solve()
+        except (RuntimeError, ValueError) as exc:  # Ceres / COLMAP refusing the problem
+            raise DataError(
+                f"the GCP bundle adjustment failed ({exc}); georegister by the similarity "
+                "alone with --no-gcp-bundle-adjust, or check the GCP marks"
+            ) from None
         after = _reprojection_px(rec, usable, ids)
     finally:
         for pid, _n in added:  # the controls leave the model: it holds what SfM saw
