@@ -45,7 +45,10 @@ Sim(3), 26.1 / 34.5 cm as delivered: the barometric height left that map 25 cm l
 With ``--gcp 8`` (8 ground control targets in the photos, an RTK rover's 2 / 3 cm, the model
 georegistered by them instead of the GPS; 2026-12-25, new surveys of seeds 0, 1 and 2 with the
 lens above): leave-one-out checkpoints 5.2 / 3.2 / 3.6 cm horizontal, 2.8 / 5.3 / 2.3 cm
-vertical; cloud as delivered 2.3 / 5.8, 2.3 / 6.6 and 2.7 / 7.1 cm; 6.3-7.7 min in all.
+vertical; cloud as delivered 2.3 / 5.8, 2.3 / 6.6 and 2.7 / 7.1 cm; 6.3-7.7 min in all (the
+GCP similarity alone: measured before the GCP bundle adjustment, which on seed 1 gave
+2.5 / 6.0 cm). ``--nadir-only --gcp 8``: 72.6 / 129.5 cm with the similarity alone (the bowed
+block), 1.9 / 5.9 cm with the GCP bundle adjustment (dome at 50 m +0.85 -> +0.01 m).
 
 Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--site DIR]
 [--camera-model M] [--hold-principal-point] [--focal-error F --k1 K1 ...] [--gcp N]``
