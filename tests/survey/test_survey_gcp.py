@@ -90,10 +90,44 @@ def test_each_mark_is_the_true_centre_in_a_photo_that_shows_the_checker(gcp_site
             u, v = np.round(o.px).astype(int)
             win = img[v - 3 : v + 4, u - 3 : u + 4]
             assert win.max() - win.min() > 100, (p.name, o.image)  # dark and light quarters
-    err = np.array(err)
-    # the operator's click error: 0.5 px per axis
-    assert np.abs(err).max() < 4 * GCP.click_sigma_px
-    assert 0.3 < err.std() < 0.7
+    err = np.linalg.norm(np.array(err), axis=1)
+    # the clicks (0.5 px per axis, 0.59 px median distance) snapped to the checkers' centres
+    # in the photos as written: unaliased 15-25 px targets, blur, noise, JPEG (0.61 -> 0.42 px
+    # median when measured)
+    assert np.median(err) < 0.5 and err.max() < 1.2
+
+
+def _checker(centre_xy: tuple[float, float], half_px: float = 10.0, shape=(60, 80)) -> np.ndarray:
+    """(H, W) uint8 grey 2 x 2 checker centred at a sub-pixel point (pixel centres at
+    i + 0.5), 4 x 4 supersampled, on mid grey."""
+    import cv2
+
+    H, W = shape
+    ss = 4
+    v, u = np.mgrid[0 : H * ss, 0 : W * ss]
+    x = (u + 0.5) / ss - centre_xy[0]
+    y = (v + 0.5) / ss - centre_xy[1]
+    on = (np.abs(x) < half_px) & (np.abs(y) < half_px)
+    img = np.where(on, np.where((x > 0) ^ (y > 0), 235.0, 25.0), 128.0)
+    img = cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA)
+    return np.clip(cv2.GaussianBlur(img, (0, 0), 0.7), 0, 255).astype(np.uint8)
+
+
+def test_snap_moves_a_click_to_the_checker_centre_and_leaves_a_lost_one():
+    from virtr.survey.gcp import GcpMark, snap_marks
+
+    centre = np.array([40.3, 29.7])
+    gray = _checker(tuple(centre))
+    clicks = [GcpMark(0, "a.jpg", centre + d, 20.0) for d in ([1.0, -0.8], [-0.6, 0.9], [0, 0])]
+    for m in snap_marks(gray, clicks, 2.0):
+        assert np.linalg.norm(m.px - centre) < 0.2, m.px  # clicks 1.1-1.3 px off
+    # on flat grey there is no saddle to find: the click stays as made
+    flat = np.full((60, 80), 128, np.uint8)
+    far = GcpMark(0, "a.jpg", np.array([20.5, 20.5]), 20.0)
+    assert np.allclose(snap_marks(flat, [far], 2.0)[0].px, far.px, atol=2.0)
+    # a click 3 px off is beyond max_shift_px = 1: it stays as clicked
+    off = GcpMark(0, "a.jpg", centre + [3.0, 0.0], 20.0)
+    assert np.allclose(snap_marks(gray, [off], 1.0)[0].px, off.px)
 
 
 def test_coordinates_are_the_rover_survey_of_the_centres(gcp_site):

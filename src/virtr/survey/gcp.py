@@ -16,6 +16,8 @@ can be measured end to end:
    distortion included), kept where it falls ``border_px`` inside the image and the ray to it
    is unoccluded and it spans ``min_target_px`` or more, in the ``photos_per_target`` photos
    nearest to it, with an operator's click error (Gaussian, ``click_sigma_px`` per axis);
+   then :func:`snap_marks` snaps each click to the checker's centre in the photo as written
+   (blur, noise, vignetting and JPEG included), as GCP tools refine a click;
 4. :func:`write_gcp_list`: the rover's coordinates (true centre + survey error) in WGS84 / UTM,
    one row per mark, in OpenDroneMap's format, next to the photos.
 
@@ -77,6 +79,11 @@ class GcpTargetConfig:
     """Radius around a target's centre within which nothing may stand, metres."""
     inset_fraction: float = 0.1
     """Share of the area's width and height kept free of targets along each edge."""
+    snap: bool = True
+    """Snap each click to the checker's centre in the photo as written (OpenCV's sub-pixel
+    saddle point, as GCP tools refine a click); False: the click as made."""
+    max_snap_px: float = 2.0
+    """A click the snap would move further than this, pixels, stays as clicked."""
 
     def __post_init__(self) -> None:
         if int(self.count) != self.count or self.count < 0:
@@ -85,7 +92,7 @@ class GcpTargetConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"GcpTargetConfig.{name} must be finite and > 0, got {v}")
-        for name in ("horizontal_sigma_m", "vertical_sigma_m", "border_px"):
+        for name in ("horizontal_sigma_m", "vertical_sigma_m", "border_px", "max_snap_px"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"GcpTargetConfig.{name} must be finite and >= 0, got {v}")
@@ -103,11 +110,13 @@ class GcpMark:
         target: index of the target.
         image: photo file name.
         px: (2,) marked pixel (x right, y down, origin at the image's top-left corner).
+        size_px: the target's edge in that photo, pixels (at its range).
     """
 
     target: int
     image: str
     px: np.ndarray
+    size_px: float = 0.0
 
 
 def target_name(index: int) -> str:
@@ -239,8 +248,40 @@ def mark_targets(
             idx = idx[np.asarray(visible_m(T[idx, :3, 3], np.tile(x, (len(idx), 1))), dtype=bool)]
         for i in idx[np.argsort(range_m[idx], kind="stable")][: config.photos_per_target]:
             px = uv[i] + rng.normal(0.0, config.click_sigma_px, 2)
-            marks.append(GcpMark(t, names[i], np.clip(px, 0.0, [W - 1e-3, H - 1e-3])))
+            size_px = float(config.size_m * camera.fx / range_m[i])
+            marks.append(GcpMark(t, names[i], np.clip(px, 0.0, [W - 1e-3, H - 1e-3]), size_px))
     return marks
+
+
+def snap_marks(gray: np.ndarray, marks: list[GcpMark], max_shift_px: float) -> list[GcpMark]:
+    """The clicks in one photo snapped to their checkers' centres.
+
+    The centre of a 2 x 2 checker is a saddle point of the image; OpenCV's ``cornerSubPix``
+    finds it to a fraction of a pixel in a window of about a quarter of the target's image
+    (2-8 px half-width). A click it would move further than ``max_shift_px`` (the target
+    blurred, hidden or too small) stays as clicked.
+
+    Args:
+        gray: (H, W) uint8 grey photo, as written.
+        marks: the clicks in it (pixel centres at ``i + 0.5``).
+        max_shift_px: largest move accepted, pixels.
+    """
+    import cv2
+
+    out = []
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.01)
+    for m in marks:
+        half = int(np.clip(round(m.size_px / 4.0), 2, 8))
+        c = (np.asarray(m.px, dtype=np.float32) - 0.5).reshape(1, 1, 2)  # OpenCV: centres at i
+        try:
+            cv2.cornerSubPix(gray, c, (half, half), (-1, -1), crit)
+        except cv2.error:  # a window reaching past the image border
+            out.append(m)
+            continue
+        px = c.reshape(2).astype(np.float64) + 0.5
+        ok = np.isfinite(px).all() and np.linalg.norm(px - m.px) <= max_shift_px
+        out.append(GcpMark(m.target, m.image, px if ok else m.px, m.size_px))
+    return out
 
 
 def utm_crs(lat_deg: float, lon_deg: float) -> str:

@@ -193,6 +193,9 @@ def run_survey(
     names = plan.image_names()
     if config.gcp.count:
         surveyed_m, marks = _survey_targets(targets_m, flight, names, renderer, config)
+        marks_in: dict[str, list[int]] = {}  # photo -> indices of its marks
+        for k, m in enumerate(marks):
+            marks_in.setdefault(m.image, []).append(k)
     cam, nominal = flight.camera, flight.nominal
     exact = dataclasses.replace(real, name="ideal", seed=0) == IDEAL  # no optics or sensor
     dz = None if exact else cam.ray_directions()[..., 2]
@@ -230,6 +233,8 @@ def run_survey(
                 quality=config.render.jpeg_quality,
                 xmp=dji_xmp_packet(tags, config.camera_make, config.camera_model),
             )
+            if config.gcp.count and config.gcp.snap and name in marks_in:
+                marks = _snap(tmp / name, marks, marks_in[name], config.gcp.max_snap_px)
             t_render += t1 - t0
             t_write += time.perf_counter() - t1
             progress(i + 1, len(names))
@@ -327,6 +332,20 @@ def _survey_targets(
             f"{g.min_target_px}): fly larger photos (--width) or lay out fewer targets"
         )
     return targets_m + error, marks
+
+
+def _snap(photo: Path, marks: list, idx: list[int], max_shift_px: float) -> list:
+    """``marks`` with those of ``idx`` (all in ``photo``) snapped in the photo as written."""
+    from PIL import Image
+
+    from virtr.survey.gcp import snap_marks
+
+    with Image.open(photo) as im:
+        gray = np.asarray(im.convert("L"))
+    out = list(marks)
+    for k, m in zip(idx, snap_marks(gray, [marks[k] for k in idx], max_shift_px), strict=True):
+        out[k] = m
+    return out
 
 
 def _write_targets(
