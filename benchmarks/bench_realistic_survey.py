@@ -48,7 +48,8 @@ lens above): leave-one-out checkpoints 5.2 / 3.2 / 3.6 cm horizontal, 2.8 / 5.3 
 vertical; cloud as delivered 2.3 / 5.8, 2.3 / 6.6 and 2.7 / 7.1 cm; 6.3-7.7 min in all (the
 GCP similarity alone: measured before the GCP bundle adjustment, which on seed 1 gave
 2.5 / 6.0 cm). ``--nadir-only --gcp 8``: 72.6 / 129.5 cm with the similarity alone (the bowed
-block), 1.9 / 5.9 cm with the GCP bundle adjustment (dome at 50 m +0.85 -> +0.01 m).
+block), 1.2 / 4.3 cm with the GCP bundle adjustment and snapped marks (dome at 50 m +0.85 ->
++0.01 m); the full surveys at 1fab167 (both): 1.6 / 5.1, 2.5 / 5.9 and 2.9 / 7.1 cm.
 
 Run: ``python benchmarks/bench_realistic_survey.py [--realism drone] [--mvs] [--site DIR]
 [--camera-model M] [--hold-principal-point] [--focal-error F --k1 K1 ...] [--gcp N]``
