@@ -185,6 +185,29 @@ def open_ground_test(ground_z: Any, surface_z: Any, clearance_m: float, toleranc
     return is_open
 
 
+def surface_z_m(caster: Any, xy_m: np.ndarray, above_m: float = 1000.0) -> np.ndarray:
+    """(P,) height of the topmost mesh surface over each of (P, 2) xy (map frame, metres),
+    cast down from ``above_m`` with a :class:`~virtr.sensors.raycast.MeshRaycaster`; NaN
+    where nothing lies below."""
+    xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+    down = np.tile([0.0, 0.0, -1.0], (len(xy), 1))
+    t = caster.cast(np.column_stack([xy, np.full(len(xy), above_m)]), down).t_hit_m
+    return np.where(np.isfinite(t), above_m - t, np.nan)
+
+
+def line_of_sight(caster: Any, tol_m: float = 0.05) -> Any:
+    """A ``visible_m`` callable for :func:`mark_targets`: (K, 3) origins, (K, 3) targets ->
+    (K,) bool, nothing of the caster's mesh between them but within ``tol_m`` of the
+    target."""
+
+    def visible_m(origins_m: np.ndarray, targets_m: np.ndarray) -> np.ndarray:
+        d = np.asarray(targets_m, dtype=np.float64) - np.asarray(origins_m, dtype=np.float64)
+        dist = np.linalg.norm(d, axis=1)
+        return caster.cast(origins_m, d / dist[:, None]).t_hit_m >= dist - tol_m
+
+    return visible_m
+
+
 def target_part(centres_m: np.ndarray, size_m: float) -> Part:
     """The targets as flat 2 x 2 checker squares (8 triangles each, label MARKING).
 
@@ -225,7 +248,7 @@ def mark_targets(
         T_map_cam: (N, 4, 4) true camera poses (OpenCV camera frame to map).
         names: (N,) photo file names.
         visible_m: callable (origins (K, 3), targets (K, 3)) -> (K,) bool: nothing on the
-            segment hides the target (e.g. :meth:`SurveyRenderer.sees`).
+            segment hides the target (e.g. :func:`line_of_sight`).
         config: the targets.
         rng: the click error's generator.
 

@@ -121,31 +121,6 @@ class SurveyRenderer:
         img = np.clip(out, 0, 255).astype(np.uint8)
         return (img, depth) if return_depth else img
 
-    def first_hit_m(self, origins_m: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        """(K,) distance along each of K rays (map-frame (K, 3) origins, metres, and unit
-        (K, 3) directions) to the first triangle it hits, metres; inf where it hits none."""
-        rays = np.empty((len(origins_m), 6), dtype=np.float32)
-        rays[:, :3] = np.asarray(origins_m, dtype=np.float64) - self.offset_m
-        rays[:, 3:] = np.asarray(dirs, dtype=np.float64)
-        ans = self._scene.cast_rays(self._o3c.Tensor.from_numpy(rays))
-        return ans["t_hit"].numpy().astype(np.float64)
-
-    def sees(self, origins_m: np.ndarray, targets_m: np.ndarray, tol_m: float = 0.05) -> np.ndarray:
-        """(K,) bool: nothing of the mesh lies between each of (K, 3) origins and its (K, 3)
-        target (map frame, metres) but within ``tol_m`` of the target."""
-        d = np.asarray(targets_m, dtype=np.float64) - np.asarray(origins_m, dtype=np.float64)
-        dist = np.linalg.norm(d, axis=1)
-        return self.first_hit_m(origins_m, d / dist[:, None]) >= dist - tol_m
-
-    def surface_z(self, xy_m: np.ndarray, above_m: float = 1000.0) -> np.ndarray:
-        """(P,) height of the topmost mesh surface over each of (P, 2) xy (map frame,
-        metres), cast down from ``above_m``; NaN where nothing lies below."""
-        xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-        o = np.column_stack([xy, np.full(len(xy), above_m)])
-        down = np.tile([0.0, 0.0, -1.0], (len(xy), 1))
-        t = self.first_hit_m(o, down)
-        return np.where(np.isfinite(t), above_m - t, np.nan)
-
     def render_float(self, camera: Camera, T_map_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(H, W, 3) float32 radiance on the 8-bit display scale (unrounded, unclipped) and
         (H, W) float32 ray length to the hit, metres (inf for sky); see :meth:`render`."""

@@ -47,6 +47,7 @@ from virtr.core.geo import enu_to_geodetic
 from virtr.io.atomic import atomic_dir, write_json
 from virtr.io.exif import write_jpeg
 from virtr.sensors.camera import OpenCVCamera, PinholeCamera
+from virtr.sensors.raycast import MeshRaycaster, validate_mesh
 from virtr.survey.config import SurveyConfig
 from virtr.survey.drone import PHOTO_STREAM, DroneFlight, fly_plan
 from virtr.survey.photo import develop, motion_blur_px
@@ -54,7 +55,7 @@ from virtr.survey.plan import SurveyPlan, plan_survey
 from virtr.survey.realism import IDEAL
 from virtr.survey.render import SurveyRenderer
 from virtr.survey.xmp import dji_xmp_packet
-from virtr.world.model import World
+from virtr.world.model import World, WorldMesh
 
 GENERATOR = "virtr survey"
 """``generator`` written to ``images/survey_summary.json``; marks a folder virtr may replace."""
@@ -171,7 +172,7 @@ def run_survey(
         raise ConfigError(f"config must be a SurveyConfig, got {type(config).__name__}")
     site = Path(site)
     world = world if world is not None else load_site_world(site)
-    renderer = SurveyRenderer(world.mesh, config.render)
+    validate_mesh(world.mesh)  # before planning: an empty or broken mesh is refused first
     route = world.default_route_xy_m if config.forward else None
     hf = world.heightfield
     plan = plan_survey(
@@ -179,9 +180,11 @@ def run_survey(
     )
     images = site / "images"
     _check_replaceable(images)
-    targets_m = np.zeros((0, 3))
+    targets_m, mesh = np.zeros((0, 3)), world.mesh
     if config.gcp.count:
-        renderer, targets_m = _lay_out_targets(world, renderer, config)
+        caster = MeshRaycaster(world.mesh)  # the ground the targets lie on, what hides them
+        targets_m, mesh = _lay_out_targets(world, caster, config)
+    renderer = SurveyRenderer(mesh, config.render)
 
     o = world.geo_origin
     real = config.realism
@@ -192,7 +195,7 @@ def run_survey(
     times = _times(config, plan.stamps_s)
     names = plan.image_names()
     if config.gcp.count:
-        surveyed_m, marks = _survey_targets(targets_m, flight, names, renderer, config)
+        surveyed_m, marks = _survey_targets(targets_m, flight, names, caster, config)
         marks_in: dict[str, list[int]] = {}  # photo -> indices of its marks
         for k, m in enumerate(marks):
             marks_in.setdefault(m.image, []).append(k)
@@ -282,30 +285,30 @@ def run_survey(
 
 
 def _lay_out_targets(
-    world: World, renderer: SurveyRenderer, config: SurveyConfig
-) -> tuple[SurveyRenderer, np.ndarray]:
-    """Ground control targets on open ground (:mod:`virtr.survey.gcp`): the renderer of the
-    mesh with the targets on it, and their (T, 3) centres on the checker, metres."""
-    from virtr.survey.gcp import open_ground_test, place_targets, target_part
+    world: World, caster: MeshRaycaster, config: SurveyConfig
+) -> tuple[np.ndarray, WorldMesh]:
+    """Ground control targets on open ground (:mod:`virtr.survey.gcp`): their (T, 3) centres
+    on the checker, metres, and the mesh the photos are rendered from, with them on it."""
+    from virtr.survey.gcp import open_ground_test, place_targets, surface_z_m, target_part
     from virtr.world.builder import append_parts
 
     hf = world.heightfield
     is_open = open_ground_test(hf.sample, lambda xy: hf.sample(xy, "surface"),
                                config.gcp.clearance_m)  # fmt: skip
     xy = place_targets(world.extent_xy_m, is_open, config.gcp)
-    z = renderer.surface_z(xy)  # the ground mesh itself: the heightfield is a raster of it
+    z = surface_z_m(caster, xy)  # the ground mesh itself: the heightfield is a raster of it
     if not np.all(np.isfinite(z)):
         raise InputError("a ground control target fell off the world's mesh; lay out fewer")
     ground = np.column_stack([xy, z])
     mesh = append_parts(world.mesh, [target_part(ground, config.gcp.size_m)])
-    return SurveyRenderer(mesh, config.render), ground + [0.0, 0.0, 0.01]
+    return ground + [0.0, 0.0, 0.01], mesh
 
 
 def _survey_targets(
     targets_m: np.ndarray,
     flight: DroneFlight,
     names: list[str],
-    renderer: SurveyRenderer,
+    caster: MeshRaycaster,
     config: SurveyConfig,
 ) -> tuple[np.ndarray, list]:
     """The rover's (T, 3) coordinates of the targets (site ENU, metres) and the operator's
@@ -314,14 +317,15 @@ def _survey_targets(
     Raises:
         InputError: a target is marked in fewer than 2 photos (too small or hidden).
     """
-    from virtr.survey.gcp import GCP_STREAM, mark_targets, target_name
+    from virtr.survey.gcp import GCP_STREAM, line_of_sight, mark_targets, target_name
 
     g = config.gcp
     rng = np.random.default_rng([config.realism.seed, GCP_STREAM])
     error = rng.normal(0.0, 1.0, targets_m.shape) * [
         g.horizontal_sigma_m, g.horizontal_sigma_m, g.vertical_sigma_m
     ]  # fmt: skip
-    marks = mark_targets(targets_m, flight.camera, flight.T_map_cam, names, renderer.sees, g, rng)
+    seen = line_of_sight(caster)
+    marks = mark_targets(targets_m, flight.camera, flight.T_map_cam, names, seen, g, rng)
     per = np.bincount([m.target for m in marks], minlength=len(targets_m))
     if per.min() < 2:
         few = ", ".join(f"{target_name(k)} ({n})" for k, n in enumerate(per) if n < 2)
@@ -362,13 +366,13 @@ def _write_targets(
     from virtr.survey.gcp import GCP_LIST_FILE, TRUTH_FILE, truth_record, write_gcp_list
 
     crs = write_gcp_list(images_tmp / GCP_LIST_FILE, surveyed_m, marks, world_origin)
-    write_json(site / "truth" / TRUTH_FILE, truth_record(targets_m, surveyed_m, marks, config.gcp))
-    per = np.bincount([m.target for m in marks], minlength=len(targets_m))
+    record = truth_record(targets_m, surveyed_m, marks, config.gcp)
+    write_json(site / "truth" / TRUTH_FILE, record)
     error = surveyed_m - targets_m
     return {
         "targets": len(targets_m),
         "marks": len(marks),
-        "marks_per_target": per.tolist(),
+        "marks_per_target": [t["marks"] for t in record["targets"]],
         "crs": crs,
         "survey_error_rms_m": float(np.sqrt(np.mean(np.sum(error**2, axis=1)))),
     }
