@@ -35,11 +35,9 @@ def georegister_site_model(site: Path, rec, config, warnings: list[str]) -> dict
     Raises:
         DataError / InputError: see :func:`read_gcp_list` and :func:`georegister_by_gcps`.
     """
-    import pycolmap
-
-    from virtr.core.sim3 import decompose_similarity
     from virtr.io.gcp import read_gcp_list
     from virtr.reconstruct.photos import load_or_create_geo_origin
+    from virtr.reconstruct.sfm_georegister import apply_sim3
 
     gcps = read_gcp_list(config.gcp_file)
     llh = gcps.wgs84_llh()
@@ -47,8 +45,7 @@ def georegister_site_model(site: Path, rec, config, warnings: list[str]) -> dict
     origin, _ = load_or_create_geo_origin(site, llh, write=False, source=src)
     S, report = georegister_by_gcps(rec, gcps, origin, config.gcp_options())
     load_or_create_geo_origin(site, llh, source=src)
-    scale, R, t = decompose_similarity(S)
-    rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(R), t))
+    apply_sim3(rec, S)
     gcp = report.to_dict()
     role = {p.name: p.role for p in report.points}
     if report.heights_known and config.gcp_bundle_adjust:
@@ -91,12 +88,10 @@ def _adjust(rec, gcps, origin, report, config) -> tuple[dict, dict[str, str], np
         checkpoints, a fit residual for controls), each point's final role, and the (4, 4)
         similarity the re-fits moved the model by.
     """
-    import pycolmap
-
     from virtr.core.geo import geodetic_to_enu
-    from virtr.core.sim3 import decompose_similarity
-    from virtr.reconstruct.gcp import GcpOptions, _place, _rms, georegister_by_gcps
+    from virtr.reconstruct.gcp import _rms, georegister_by_gcps
     from virtr.reconstruct.gcp_ba import GcpAdjustOptions, GcpControl, adjust_to_gcps
+    from virtr.reconstruct.sfm_georegister import apply_sim3
 
     site_m = geodetic_to_enu(gcps.wgs84_llh(), origin.lat_deg, origin.lon_deg, origin.alt_m)
     role = {p.name: p.role for p in report.points}
@@ -114,19 +109,17 @@ def _adjust(rec, gcps, origin, report, config) -> tuple[dict, dict[str, str], np
         ]
         rounds.append(adjust_to_gcps(rec, controls, opts))
         S, again = georegister_by_gcps(rec, gcps, origin, config.gcp_options())
-        scale, R, t = decompose_similarity(S)
-        rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(R), t))
+        apply_sim3(rec, S)
         S_total = S @ S_total
         grown = {p.name for p in again.points if p.role == "control"} - {c.name for c in controls}
         role = {p.name: p.role for p in again.points}
         if not grown:
             break
-    after = {}
-    for g, xyz in zip(gcps.points, site_m, strict=True):
-        X = _place(rec, g, GcpOptions(seed=config.seed), 1.0, {})[0]
-        if X is not None and role.get(g.name) in ("control", "checkpoint"):
-            d = np.asarray(X) - xyz
-            after[g.name] = {"horizontal_m": float(np.hypot(d[0], d[1])), "vertical_m": float(d[2])}
+    after = {  # the last re-fit placed every point in the adjusted model already
+        p.name: {"horizontal_m": p.horizontal_m, "vertical_m": p.vertical_m}
+        for p in again.points
+        if p.role in ("control", "checkpoint") and np.isfinite(p.horizontal_m)
+    }
     figures: dict = {
         "rounds": rounds,
         "controls": sorted(n for n in role if role[n] == "control"),
