@@ -20,12 +20,16 @@ Error models (``--models``):
 - ``scale4``: ``realistic`` with a 4 % scale error.
 
     python benchmarks/bench_imperfect_maps.py [--presets parking dome] \\
-        [--models default realistic scale4] [--modes rigid auto] [--out DIR]
+        [--models default realistic scale4] [--modes rigid auto] [--map-seeds 0 1 2] [--out DIR]
+
+``--map-seeds`` draws the reconstruction's error again (``virtr reconstruct --seed``): the bars
+hold for an error model, and one draw can put its largest bend where nothing observes it.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import re
 import subprocess
@@ -59,32 +63,58 @@ MODELS = {
 }
 
 
-def virtr(*args: str) -> str:
-    """Run a virtr command, return its output (raise with it on failure)."""
+def run_virtr(*args: str) -> tuple[int, str]:
+    """Run a virtr command: its exit status and output (stdout, then stderr when it failed)."""
     cmd = [sys.executable, "-m", "virtr.cli.main", *args]
     p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode not in (0, 2):  # 2: a repeat that did not complete (reported below)
-        raise SystemExit(f"{' '.join(args)} failed:\n{p.stdout}\n{p.stderr}")
-    return p.stdout if p.returncode == 0 else p.stdout + p.stderr.strip()
+    return p.returncode, p.stdout if p.returncode == 0 else p.stdout + p.stderr.strip()
 
 
-def build_site(site: Path, preset: str, model: str) -> None:
+def virtr(*args: str, refusal_ok: bool = False) -> str:
+    """Run a virtr command, return its output (raise with it on failure).
+
+    Args:
+        refusal_ok: exit status 2 (a repeat that did not complete, a refused correction)
+            returns its output with the error instead of raising; the caller reports it.
+    """
+    rc, txt = run_virtr(*args)
+    if rc != 0 and not (refusal_ok and rc == 2):
+        raise SystemExit(f"{' '.join(args)} failed:\n{txt}")
+    return txt
+
+
+def build_site(site: Path, preset: str, model: str, map_seed: int) -> None:
     if (site / "routes" / "default" / "graph.sqlite").is_file():
         return
     virtr("world", "--preset", preset, "--out", str(site))
-    virtr("reconstruct", "--site", str(site), "--backend", "model", *MODELS[model])
-    virtr("teach", "--site", str(site), "--route", "default")
+    virtr(
+        "reconstruct", "--site", str(site), "--backend", "model", *MODELS[model],
+        "--seed", str(map_seed),
+    )  # fmt: skip
+    rc, txt = run_virtr("teach", "--site", str(site), "--route", "default")
+    if rc == 2 and "cannot be driven" in txt:  # a draw whose bent walls reach the route
+        why = " ".join(txt.split("cannot be driven", 1)[1].split())
+        print(f"site {site}: teach refused ({why[:160]}); taught with --force", flush=True)
+        virtr("teach", "--site", str(site), "--route", "default", "--force")
+    elif rc != 0:
+        raise SystemExit(f"virtr teach failed:\n{txt}")
     virtr("map", "--site", str(site), "--route", "default")
 
 
 def repeat(site: Path, route: str, *options: str) -> tuple[str, dict]:
     """One ``virtr repeat`` of the route: its run id and summary."""
-    txt = virtr("repeat", "--site", str(site), "--route", route, "--no-graph", *options)
-    run_id = re.findall(r"^(\S+): (?:completed|NOT completed)", txt, re.M)[-1]
+    txt = virtr(
+        "repeat", "--site", str(site), "--route", route, "--no-graph", *options, refusal_ok=True
+    )
+    found = re.findall(r"^(\S+): (?:completed|NOT completed)", txt, re.M)
+    if not found:
+        raise SystemExit(f"virtr repeat of {route!r} on {site} printed no run:\n{txt}")
+    run_id = found[-1]
     return run_id, json.loads((site / "runs" / route / run_id / "summary.json").read_text())
 
 
 def report(preset: str, model: str, mode: str, s: dict) -> str:
+    """One printed line of a run's summary (``model`` may carry the map seed)."""
     state = "completed" if s["completed"] else f"STOPPED ({s['stop_reason']})"
     band = s.get("lateral_band95_coverage")
     scales = [d["scale"] for d in s.get("map_distortion", [])]
@@ -111,38 +141,46 @@ def main() -> None:
         choices=["rigid", "metric", "deformable", "auto", "corrected"],
     )
     ap.add_argument("--map-sigma", type=float, default=None, help="virtr repeat --map-sigma")
+    ap.add_argument(
+        "--map-seeds",
+        nargs="+",
+        type=int,
+        default=[0],
+        help="seeds of the reconstruction's error (virtr reconstruct --seed): each is another "
+        "draw of the same error model's drift, so a bar can be checked over several maps",
+    )
     ap.add_argument("--out", type=Path, default=None, help="keep the sites here")
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="virtr-imperfect-"))
     lines = []
-    for preset in args.presets:
-        for model in args.models:
-            site = out / f"{preset}_{model}"
-            t0 = time.perf_counter()
-            build_site(site, preset, model)
-            print(f"site {site}: built in {time.perf_counter() - t0:.0f} s", flush=True)
-            for mode in args.modes:
-                extra = [] if args.map_sigma is None else ["--map-sigma", str(args.map_sigma)]
-                if mode == "corrected":  # a first pass, the correction, a repeat of it
-                    run_id, s = repeat(site, "default", "--localization", "auto", "--record-map")
-                    lines.append(report(preset, model, "1st pass", s))
-                    print(lines[-1], flush=True)
-                    if not s["completed"]:
-                        continue
-                    txt = virtr(
-                        "correct", "--site", str(site), "--route", "default", "--run", run_id,
-                        "--overwrite",
-                    )  # fmt: skip
-                    if not txt.startswith("corrected route"):  # refused: say so, go on
-                        lines.append(f"{preset:8s} {model:9s} corrected  NOT corrected: {txt}")
-                        print(lines[-1], flush=True)
-                        continue
-                    print(txt, flush=True)  # per 25 m: shift, scale, nearest structure
-                    _, s = repeat(site, "default-corrected", "--seed", "1", *extra)
-                else:
-                    _, s = repeat(site, "default", "--localization", mode, *extra)
-                lines.append(report(preset, model, mode, s))
+    for preset, model, map_seed in itertools.product(args.presets, args.models, args.map_seeds):
+        label = model + (f"/map{map_seed}" if map_seed else "")  # one site per error draw
+        site = out / (f"{preset}_{model}" + (f"_map{map_seed}" if map_seed else ""))
+        t0 = time.perf_counter()
+        build_site(site, preset, model, map_seed)
+        print(f"site {site}: built in {time.perf_counter() - t0:.0f} s", flush=True)
+        for mode in args.modes:
+            extra = [] if args.map_sigma is None else ["--map-sigma", str(args.map_sigma)]
+            if mode == "corrected":  # a first pass, the correction, a repeat of it
+                run_id, s = repeat(site, "default", "--localization", "auto", "--record-map")
+                lines.append(report(preset, label, "1st pass", s))
                 print(lines[-1], flush=True)
+                if not s["completed"]:
+                    continue
+                txt = virtr(
+                    "correct", "--site", str(site), "--route", "default", "--run", run_id,
+                    "--overwrite", refusal_ok=True,
+                )  # fmt: skip
+                if not txt.startswith("corrected route"):  # refused: say so, go on
+                    lines.append(f"{preset:8s} {label:9s} corrected  NOT corrected: {txt}")
+                    print(lines[-1], flush=True)
+                    continue
+                print(txt, flush=True)  # per 25 m: shift, scale, nearest structure
+                _, s = repeat(site, "default-corrected", "--seed", "1", *extra)
+            else:
+                _, s = repeat(site, "default", "--localization", mode, *extra)
+            lines.append(report(preset, label, mode, s))
+            print(lines[-1], flush=True)
     print("\nsummary (one closed-loop repeat each, full default route, repeat day):")
     print("\n".join(lines))
 

@@ -96,6 +96,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "0.1; 0: an instant robot)",
     )
     p.add_argument(
+        "--actuation-delay",
+        type=bounded_float(0.0, 1.0, "s"),
+        default=None,
+        help="s the base takes to answer a command, extrapolated over so that turns begin in "
+        "time (as `virtr robot repeat --actuation-delay`; default: RepeatConfig's)",
+    )
+    p.add_argument(
         "--lidar-in-process",
         action="store_true",
         help="cast the LiDAR in this process (slower; the same scans)",
@@ -212,6 +219,9 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
             compute_latency_s=base.compute_latency_s
             if args.compute_latency is None
             else args.compute_latency,
+            actuation_delay_s=base.actuation_delay_s
+            if args.actuation_delay is None
+            else args.actuation_delay,
             lidar_process=not args.lidar_in_process,
             wheel_odometry=WheelOdometryConfig() if args.wheel_odometry else None,
             estimator=est,
