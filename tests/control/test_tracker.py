@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from sim_helpers import LaggedUnicycle, rounded_rectangle
 
-from virtr.control.tracker import PathTracker, TrackerConfig
+from virtr.control.tracker import PathTracker, TrackerConfig, unicycle_pose_after
 from virtr.core import path as P
 from virtr.core.errors import ConfigError, InputError
 from virtr.core.path import wrap_angle
@@ -133,7 +133,15 @@ def test_bad_inputs_and_configs_raise_typed_errors():
         tracker.update([np.nan, 0.0, 0.0])
     with pytest.raises(InputError):
         tracker.update([0.0, 0.0])
-    for bad in (dict(goal_tolerance_m=0.0), dict(heading_source="north"), dict(search_back_m=-1)):
+    bad_configs = (
+        dict(goal_tolerance_m=0.0),
+        dict(heading_source="north"),
+        dict(search_back_m=-1),
+        dict(command_delay_s=-0.1),
+        dict(command_delay_s=float("nan")),
+        dict(command_delay_s=2.0),
+    )
+    for bad in bad_configs:
         with pytest.raises(ConfigError):
             TrackerConfig(**bad)
 
@@ -147,3 +155,42 @@ def test_speed_schedule_must_fit_the_mpc_bounds():
         PathTracker(line, MpcConfig(max_omega_radps=0.3), SpeedConfig(max_omega_radps=0.5))
     with pytest.raises(ConfigError):
         PathTracker(line, MpcConfig(max_speed_mps=0.8), SpeedConfig(cruise_speed_mps=1.0))
+
+
+def test_unicycle_pose_after_holds_the_command_on_an_arc():
+    straight = unicycle_pose_after(np.array([1.0, 2.0, np.pi / 2]), np.array([0.5, 0.0]), 2.0)
+    assert straight == pytest.approx([1.0, 3.0, np.pi / 2], abs=1e-12)
+    # a full turn at 1 m/s, 0.5 rad/s comes back to the start; half of it is 2 r = 4 m across
+    full = unicycle_pose_after(np.zeros(3), np.array([1.0, 0.5]), 4 * np.pi)
+    assert full == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)
+    half = unicycle_pose_after(np.zeros(3), np.array([1.0, 0.5]), 2 * np.pi)
+    assert half[:2] == pytest.approx([0.0, 4.0], abs=1e-9)
+    assert abs(wrap_angle(half[2] - np.pi)) < 1e-9
+    # the arc agrees with a fine midpoint integration, and its yaw comes back wrapped
+    x = np.array([0.3, -0.2, 3.0])
+    for _ in range(1000):
+        th = x[2] + 0.5 * 0.001 * -0.8
+        x = x + 0.001 * np.array([1.2 * np.cos(th), 1.2 * np.sin(th), -0.8])
+    arc = unicycle_pose_after(np.array([0.3, -0.2, 3.0]), np.array([1.2, -0.8]), 1.0)
+    assert arc[:2] == pytest.approx(x[:2], abs=1e-6)
+    assert abs(wrap_angle(arc[2] - x[2])) < 1e-9 and -np.pi <= arc[2] < np.pi
+
+
+def test_command_delay_compensates_a_slow_base_in_turns():
+    """A base that answers a command late goes wide in every turn; planning from the pose
+    the last command will have reached takes most of that back, and the reported errors stay
+    those of the pose the tracker was given."""
+    path = rounded_rectangle(20.0, 10.0, radius_m=2.0)
+    lateral = {}
+    for delay_s in (0.0, 0.25):
+        tracker = PathTracker(path, config=TrackerConfig(command_delay_s=delay_s))
+        cmds, states = drive(tracker, path[0], tau_s=0.4)
+        assert cmds[-1].done and all(c.ok for c in cmds)
+        lateral[delay_s] = P.signed_lateral_distance(path, states[:, :2])
+        reported = np.array([c.lateral_error_m for c in cmds[:-1]])
+        given = P.signed_lateral_distance(path, np.vstack([path[:1, :2], states[:-2, :2]]))
+        assert reported == pytest.approx(given, abs=1e-4)  # the given pose's, not the plan's
+    rms = {d: float(np.sqrt(np.mean(v**2))) for d, v in lateral.items()}
+    peak = {d: float(np.abs(v).max()) for d, v in lateral.items()}
+    assert rms[0.25] < 0.7 * rms[0.0] and peak[0.25] < 0.7 * peak[0.0]
+    assert peak[0.0] > 0.03  # the lag does show without the compensation

@@ -96,14 +96,13 @@ def test_silent_lidar_and_bad_scans_never_drive_blind(lidar_site) -> None:
     assert P.arc_length(true_xy) < ROUTE_M * 0.8
 
 
-def test_repeat_config_checks_the_latencies() -> None:
+def test_repeat_config_checks_the_compute_latency() -> None:
     from virtr.core.errors import InputError
 
     assert RepeatConfig().compute_latency_s == pytest.approx(0.1)  # one LiDAR period
-    for name in ("compute_latency_s", "actuation_delay_s"):
-        for bad in (-0.05, 2.0):
-            with pytest.raises(InputError, match=name):
-                RepeatConfig(**{name: bad})
+    for bad in (-0.05, 2.0):
+        with pytest.raises(InputError, match="compute_latency_s"):
+            RepeatConfig(compute_latency_s=bad)
 
 
 def test_repeat_command_passes_latency_and_lidar_options(lidar_site, capsys) -> None:
@@ -113,7 +112,7 @@ def test_repeat_command_passes_latency_and_lidar_options(lidar_site, capsys) -> 
     argv = ["repeat", "--site", str(site), "--route", "short", "--lidar", LIDAR, "--no-graph"]
     code = main(
         [*argv, "--max-duration", "6", "--compute-latency", "0", "--lidar-in-process"]
-        + ["--actuation-delay", "0.15"]
+        + ["--command-delay", "0.15"]
     )
     assert code == 2  # stopped by the time limit, not completed
     out = capsys.readouterr().out
@@ -121,7 +120,7 @@ def test_repeat_command_passes_latency_and_lidar_options(lidar_site, capsys) -> 
     run_dir = Path(out.strip().splitlines()[-1].split("-> ")[-1])
     cfg = json.loads((run_dir / "config.json").read_text())
     assert cfg["compute_latency_s"] == 0.0 and cfg["lidar_process"] is False
-    assert cfg["actuation_delay_s"] == 0.15
+    assert cfg["tracker"]["command_delay_s"] == 0.15
     s = json.loads((run_dir / "summary.json").read_text())
     assert 50 <= s["num_scans"] <= 61  # 10 Hz for 6 s
     # auto: a LiDAR (LT&R) map is metric: rigid registration fused with the odometry,

@@ -96,11 +96,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "0.1; 0: an instant robot)",
     )
     p.add_argument(
-        "--actuation-delay",
+        "--command-delay",
         type=bounded_float(0.0, 1.0, "s"),
         default=None,
-        help="s the base takes to answer a command, extrapolated over so that turns begin in "
-        "time (as `virtr robot repeat --actuation-delay`; default: RepeatConfig's)",
+        help="s a command takes to hold once given (the base's lag): the MPC plans from where "
+        "the last command will have taken the robot (default: TrackerConfig's)",
     )
     p.add_argument(
         "--lidar-in-process",
@@ -219,14 +219,14 @@ def run_repeat_cmd(args: argparse.Namespace) -> int:
             compute_latency_s=base.compute_latency_s
             if args.compute_latency is None
             else args.compute_latency,
-            actuation_delay_s=base.actuation_delay_s
-            if args.actuation_delay is None
-            else args.actuation_delay,
             lidar_process=not args.lidar_in_process,
             wheel_odometry=WheelOdometryConfig() if args.wheel_odometry else None,
             estimator=est,
             localization=args.localization,
             speed=replace_checked(base.speed, cruise_speed_mps=args.cruise),
+            tracker=base.tracker
+            if args.command_delay is None
+            else replace_checked(base.tracker, command_delay_s=args.command_delay),
             record_map_voxel_m=RECORD_MAP_VOXEL_M if args.record_map else None,
         )
         res = run_repeat(site, args.route, cfg)

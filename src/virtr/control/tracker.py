@@ -48,6 +48,19 @@ class TrackerConfig:
     heading_source: str = "travel"
     """Reference heading: ``"travel"`` = direction of the xy polyline (what a unicycle can
     follow), ``"path"`` = the yaw given with the path ((N, 3) or (N, 4, 4) input only)."""
+    command_delay_s: float = 0.0
+    """How long after it is given a command takes hold, seconds (the command held until the
+    next tick, the base's velocity loop and inertia). The MPC then plans from the pose that
+    the last command will have reached by then (an arc, :func:`unicycle_pose_after`), so that
+    a turn is begun in time instead of late and wide. It uses the commands, not a measured
+    velocity, so noise in the odometry's velocity does not reach the plan. The reported
+    lateral and heading errors stay those of the given pose. 0: plan from the given pose.
+    This is the base's own lag once the command is applied; the delay before it is applied
+    is compensated separately (``RepeatConfig.compute_latency_s``, the robot node's
+    ``actuation_delay_s``). Off by default: in the twin, 0.1 s lowered the corrected dome
+    repeat's max error at its sharpest corner (25.0-26.7 to 24.4 cm, two runs) but raised
+    parking's slightly (default error model 6.5 to 7.2 cm, estimated RMSE 1.2 to 1.4 cm): the
+    twin's Warthog answers a yaw-rate step within ~0.07 s. A base slower than that gains."""
 
     def __post_init__(self) -> None:
         for f in (
@@ -64,6 +77,10 @@ class TrackerConfig:
         if not (np.isfinite(self.search_back_m) and self.search_back_m >= 0):
             raise ConfigError(
                 f"TrackerConfig.search_back_m must be >= 0, got {self.search_back_m!r}"
+            )
+        if not (np.isfinite(self.command_delay_s) and 0.0 <= self.command_delay_s <= 1.0):
+            raise ConfigError(
+                f"TrackerConfig.command_delay_s must be in [0, 1] s, got {self.command_delay_s!r}"
             )
         if self.heading_source not in HEADING_SOURCES:
             raise ConfigError(
@@ -99,6 +116,30 @@ class TrackerCommand:
     status: str
     solve_time_s: float
     solution: MpcSolution | None = None
+
+
+def unicycle_pose_after(pose_xyyaw: np.ndarray, u: np.ndarray, duration_s: float) -> np.ndarray:
+    """(3,) pose (x [m], y [m], yaw [rad]) reached from ``pose_xyyaw`` (3,) by holding the
+    command ``u`` = (v [m/s], omega [rad/s]) for ``duration_s`` seconds (an exact arc).
+
+    Example:
+        >>> p = unicycle_pose_after(np.zeros(3), np.array([1.0, np.pi / 2]), 1.0)
+        >>> np.round(p, 3).tolist()  # a quarter circle of radius 2 / pi
+        [0.637, 0.637, 1.571]
+    """
+    x, y, yaw = (float(a) for a in pose_xyyaw)
+    v, w = float(u[0]), float(u[1])
+    dyaw = w * duration_s
+    if abs(dyaw) < 1e-9:  # straight (the arc's limit)
+        return np.array([x + v * duration_s * np.cos(yaw), y + v * duration_s * np.sin(yaw), yaw])
+    r = v / w
+    return np.array(
+        [
+            x + r * (np.sin(yaw + dyaw) - np.sin(yaw)),
+            y - r * (np.cos(yaw + dyaw) - np.cos(yaw)),
+            float(wrap_angle(yaw + dyaw)),
+        ]
+    )
 
 
 def _as_xy_yaw(path: object) -> tuple[np.ndarray, np.ndarray | None]:
@@ -245,8 +286,12 @@ class PathTracker:
             return TrackerCommand(
                 0.0, 0.0, self.progress_m, lateral, heading_err, True, True, "done", 0.0, None
             )
-        ref, v_ref, omega_ref = self._reference(self.progress_m)
-        sol = self.mpc.solve(x, ref, v_ref, omega_ref, u_prev=self._u_prev)
+        x_plan, s_plan = x, self.progress_m
+        if c.command_delay_s > 0:  # plan from where the last command will have taken it
+            x_plan = unicycle_pose_after(x, self._u_prev, c.command_delay_s)
+            s_plan = max(self.progress_m, self._project(x_plan[:2])[0])
+        ref, v_ref, omega_ref = self._reference(s_plan)
+        sol = self.mpc.solve(x_plan, ref, v_ref, omega_ref, u_prev=self._u_prev)
         self._u_prev = np.array([sol.v_mps, sol.omega_radps])
         return TrackerCommand(
             sol.v_mps,

@@ -87,11 +87,6 @@ class RepeatConfig:
     """From the end of a sweep to the moment the command computed from it acts, s. One LiDAR
     period (the robot's per-scan budget at 10 Hz) by default; 0 is an instant robot. The
     estimate is extrapolated over the latency (delay compensation)."""
-    actuation_delay_s: float = 0.0
-    """How much later than it is given the base answers a command, s (its velocity loop, its
-    inertia): the estimate is extrapolated this much further, so that the MPC plans from where
-    the robot will be when its command takes hold and begins a turn in time rather than late
-    and wide. As the robot node's ``actuation_delay_s``; 0: a base that obeys at once."""
     lidar_process: bool = True
     """Cast the LiDAR in a child process while the robot processes the previous scan (same
     scans as in-process; faster on >= 2 cores when the latency is >= one LiDAR period)."""
@@ -129,9 +124,8 @@ class RepeatConfig:
             raise InputError(
                 f"record_map_voxel_m must be in [0.01, 2] m or None, got {self.record_map_voxel_m}"
             )
-        for name in ("compute_latency_s", "actuation_delay_s"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise InputError(f"{name} must be in [0, 1] s, got {getattr(self, name)}")
+        if not 0.0 <= self.compute_latency_s <= 1.0:
+            raise InputError(f"compute_latency_s must be in [0, 1] s, got {self.compute_latency_s}")
         if self.localization not in MODES:
             raise InputError(
                 f"localization {self.localization!r} unknown; use one of {', '.join(MODES)}"
@@ -260,7 +254,7 @@ def run_repeat(
         length = float(V.arc_length_m[-1])
         max_t = cfg.max_duration_s or (length / 0.4 + 30.0)
         dt = 1.0 / cfg.control_rate_hz
-        max_lag_s = cfg.max_scan_gap_s + cfg.compute_latency_s + cfg.actuation_delay_s
+        max_lag_s = cfg.max_scan_gap_s + cfg.compute_latency_s
         log = RunLog()
         mapper = None if cfg.record_map_voxel_m is None else OdometryMap(cfg.record_map_voxel_m)
         v = w = 0.0
@@ -287,9 +281,8 @@ def run_repeat(
                 if not est.accepted:
                     why = est.reason if out.odometry_ok else f"odometry: {out.odometry_reason}"
                     rejected[re.sub(r"[-+]?\d[\d.e+-]*", "#", why)[:120]] += 1
-                # the estimate is at the scan's stamp: extrapolate it to when the command acts
-                lag_s = robot.time_s - scan.stamp_ns * 1e-9 + cfg.actuation_delay_s
-                lag_s = min(max(lag_s, 0.0), max_lag_s)
+                # the estimate is at the scan's stamp: extrapolate it to now for the controller
+                lag_s = min(max(robot.time_s - scan.stamp_ns * 1e-9, 0.0), max_lag_s)
                 T_now = est.T_map_base @ se3.exp(out.twist_base * lag_s)
                 x, y, yaw = T_now[0, 3], T_now[1, 3], se3.yaw_of(T_now)
                 cmd = tracker.update(np.array([x, y, yaw], dtype=np.float64))
