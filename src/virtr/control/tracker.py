@@ -131,7 +131,8 @@ def unicycle_pose_after(pose_xyyaw: np.ndarray, u: np.ndarray, duration_s: float
     v, w = float(u[0]), float(u[1])
     dyaw = w * duration_s
     if abs(dyaw) < 1e-9:  # straight (the arc's limit)
-        return np.array([x + v * duration_s * np.cos(yaw), y + v * duration_s * np.sin(yaw), yaw])
+        d = v * duration_s
+        return np.array([x + d * np.cos(yaw), y + d * np.sin(yaw), float(wrap_angle(yaw))])
     r = v / w
     return np.array(
         [
