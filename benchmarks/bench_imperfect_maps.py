@@ -113,20 +113,47 @@ def repeat(site: Path, route: str, *options: str) -> tuple[str, dict]:
     return run_id, json.loads((site / "runs" / route / run_id / "summary.json").read_text())
 
 
-def report(preset: str, model: str, mode: str, s: dict) -> str:
-    """One printed line of a run's summary (``model`` may carry the map seed)."""
+BARS = {
+    "default": {"rmse_m": 0.03},
+    "realistic": {"rmse_m": 0.10, "max_m": 0.25},
+    "scale4": {"rmse_m": 0.15},
+}
+"""Issue 13's bars per error model, on the true lateral error of a completed repeat (the
+default model's only on parking: "must not get worse, <= 3 cm on parking"); every model also
+asks that the true error lie inside the robot's own 95 % band on >= 90 % of the route. The
+estimator's per-scan median (<= 25 ms) is printed but not checked: on a shared machine it
+measures the machine's load as much as the estimator."""
+BAND_BAR = 0.90
+
+
+def bar_check(preset: str, model: str, s: dict) -> str:
+    """``"pass"`` or ``"FAIL (what)"`` of one run's summary against :data:`BARS`."""
+    bars = {} if model == "default" and preset != "parking" else BARS.get(model, {})
+    failed = [] if s["completed"] else ["not completed"]
+    for key, name in (("rmse_m", "true_lateral_rmse_m"), ("max_m", "true_lateral_max_m")):
+        if key in bars and not s.get(name, float("inf")) <= bars[key]:
+            failed.append(f"{key[:-2]} > {bars[key] * 100:g} cm")
+    band = s.get("lateral_band95_coverage")
+    if band is not None and band < BAND_BAR:
+        failed.append(f"band < {BAND_BAR * 100:g} %")
+    return "pass" if not failed else "FAIL (" + ", ".join(failed) + ")"
+
+
+def report(preset: str, model: str, mode: str, s: dict, label: str | None = None) -> str:
+    """One printed line of a run's summary, with :func:`bar_check`; ``label`` names the
+    model in the line (e.g. with its map seed), default ``model``."""
     state = "completed" if s["completed"] else f"STOPPED ({s['stop_reason']})"
     band = s.get("lateral_band95_coverage")
     scales = [d["scale"] for d in s.get("map_distortion", [])]
     scale = f"{min(scales):.3f}-{max(scales):.3f}" if scales else "-"
     return (
-        f"{preset:8s} {model:9s} {mode:10s} {state}; true lateral RMSE "
+        f"{preset:8s} {label or model:9s} {mode:10s} {state}; true lateral RMSE "
         f"{s.get('true_lateral_rmse_m', float('nan')) * 100:.1f} cm, max "
         f"{s.get('true_lateral_max_m', float('nan')) * 100:.1f} cm; estimated RMSE "
         f"{s['estimated_lateral_rmse_m'] * 100:.1f} cm; inside own 95 % band "
         + (f"{band * 100:.0f} %" if band is not None else "-")
         + f"; map scale {scale}; localized {s['localized_fraction'] * 100:.0f} %; "
-        f"estimator {s['estimator_ms_median']:.1f} ms median"
+        f"estimator {s['estimator_ms_median']:.1f} ms median; bar {bar_check(preset, model, s)}"
     )
 
 
@@ -163,7 +190,7 @@ def main() -> None:
             extra = [] if args.map_sigma is None else ["--map-sigma", str(args.map_sigma)]
             if mode == "corrected":  # a first pass, the correction, a repeat of it
                 run_id, s = repeat(site, "default", "--localization", "auto", "--record-map")
-                lines.append(report(preset, label, "1st pass", s))
+                lines.append(report(preset, model, "1st pass", s, label))
                 print(lines[-1], flush=True)
                 if not s["completed"]:
                     continue
@@ -179,7 +206,7 @@ def main() -> None:
                 _, s = repeat(site, "default-corrected", "--seed", "1", *extra)
             else:
                 _, s = repeat(site, "default", "--localization", mode, *extra)
-            lines.append(report(preset, label, mode, s))
+            lines.append(report(preset, model, mode, s, label))
             print(lines[-1], flush=True)
     print("\nsummary (one closed-loop repeat each, full default route, repeat day):")
     print("\n".join(lines))
