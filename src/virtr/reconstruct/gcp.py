@@ -211,7 +211,8 @@ def gcp_summary(d: dict) -> str:
     return "\n".join(lines)
 
 
-def _rms(v) -> float:
+def finite_rms(v) -> float:
+    """RMS of the finite values of ``v`` (any iterable of floats); NaN when none is finite."""
     v = np.asarray([x for x in v if np.isfinite(x)], dtype=np.float64)
     return float(np.sqrt(np.mean(v**2))) if len(v) else float("nan")
 
@@ -411,12 +412,12 @@ def georegister_by_gcps(
         heights_known=known,
         fit="sim3" if known else "level_ground+2d_similarity",
         points=tuple(rows),
-        control_rms_m=_rms(np.linalg.norm(d_all[inl, :2], axis=1)),
-        loo_rms_m=_rms(loo_h),
+        control_rms_m=finite_rms(np.linalg.norm(d_all[inl, :2], axis=1)),
+        loo_rms_m=finite_rms(loo_h),
         loo_max_m=float(np.nanmax(loo_h)) if np.isfinite(loo_h).any() else float("nan"),
-        checkpoint_rms_m=_rms([rows[i].horizontal_m for i in chk]),
+        checkpoint_rms_m=finite_rms([rows[i].horizontal_m for i in chk]),
         scale=fit.scale,
         ground_tilt_deg=tilt,
-        loo_vertical_rms_m=_rms(loo_v),
+        loo_vertical_rms_m=finite_rms(loo_v),
     )
     return fit.S_site_model, report

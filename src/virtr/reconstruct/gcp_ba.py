@@ -97,7 +97,7 @@ def adjust_to_gcps(
         )
     before = _reprojection_px(rec, usable, ids)
     focal_before = {cid: float(cam.mean_focal_length()) for cid, cam in rec.cameras.items()}
-    added: list[tuple[int, int]] = []  # (point3D_id, number of keypoints appended)
+    added: list[int] = []  # point3D ids of the controls
     touched: dict[int, int] = {}  # image id -> keypoints appended to it
     for c in usable:
         track = pycolmap.Track()
@@ -107,11 +107,11 @@ def adjust_to_gcps(
             pts.append(pycolmap.Point2D(px))
             track.add_element(iid, len(pts) - 1)
             touched[iid] = touched.get(iid, 0) + 1
-        added.append((rec.add_point3D(c.site_m, track), len(c.marks)))
+        added.append(rec.add_point3D(c.site_m, track))
     config = pycolmap.BundleAdjustmentConfig()
     for iid in ids.values():
         config.add_image(iid)
-    for pid, _n in added:
+    for pid in added:
         config.add_constant_point(pid)
     ba = pycolmap.BundleAdjustmentOptions()
     ba.refine_focal_length = True
@@ -132,7 +132,7 @@ def adjust_to_gcps(
             ) from None
         after = _reprojection_px(rec, usable, ids)
     finally:
-        for pid, _n in added:  # the controls leave the model: it holds what SfM saw
+        for pid in added:  # the controls leave the model: it holds what SfM saw
             rec.delete_point3D(pid)
         for iid, n in touched.items():
             pts = rec.image(iid).points2D

@@ -52,8 +52,9 @@ def georegister_site_model(site: Path, rec, config, warnings: list[str]) -> dict
         gcp["bundle_adjustment"], role, S2 = _adjust(rec, gcps, origin, report, config)
         S = S2 @ S
     for p in report.points:
-        if role[p.name] in ("skipped", "outlier"):
-            warnings.append(f"GCP {p.name} {p.role}: {p.reason or 'residual above threshold'}")
+        if role[p.name] in ("skipped", "outlier"):  # the role after the adjustment's re-fits
+            why = p.reason if role[p.name] == p.role else ""
+            warnings.append(f"GCP {p.name} {role[p.name]}: {why or 'residual above threshold'}")
     if not report.heights_known:
         warnings.append(
             "GCP heights unknown: the model was levelled by its ground plane; site heights are "
@@ -89,7 +90,7 @@ def _adjust(rec, gcps, origin, report, config) -> tuple[dict, dict[str, str], np
         similarity the re-fits moved the model by.
     """
     from virtr.core.geo import geodetic_to_enu
-    from virtr.reconstruct.gcp import _rms, georegister_by_gcps
+    from virtr.reconstruct.gcp import finite_rms, georegister_by_gcps
     from virtr.reconstruct.gcp_ba import GcpAdjustOptions, GcpControl, adjust_to_gcps
     from virtr.reconstruct.sfm_georegister import apply_sim3
 
@@ -137,7 +138,7 @@ def _adjust(rec, gcps, origin, report, config) -> tuple[dict, dict[str, str], np
     for r in ("control", "checkpoint"):
         h = [after[n]["horizontal_m"] for n in after if role[n] == r]
         v = [after[n]["vertical_m"] for n in after if role[n] == r]
-        hv = {"horizontal": _rms(h), "vertical": _rms(v)}
+        hv = {"horizontal": finite_rms(h), "vertical": finite_rms(v)}
         figures[f"{r}_rms_after_m"] = {k: (x if np.isfinite(x) else None) for k, x in hv.items()}
     figures["residuals_after_m"] = after
     return figures, role, S_total
